@@ -1,0 +1,280 @@
+"""The measuring model's core: the probe tip from three pivots and three leg lengths.
+
+The tip x satisfies the paper's Eqs (1)-(3), ``|x - p_i| = l_i``. Subtracting the equations
+pairwise leaves two planes (linear in x); their line meets the spheres in two points, mirror
+images through the plane of the pivots; the machine's apex is the one below it.
+
+:func:`trilaterate` is that closed form written around the pivot plane's normal n =
+(p_b - p_a) x (p_c - p_a): the same algebra as Eqs (7)-(9), but it divides only by
+``|n|^2`` (zero only for collinear pivots). The paper's own elimination (Eqs 7-9, kept as
+:func:`trilaterate_eqs7to9` for the record and tested against this one) divides by pivot
+height differences, which vanish at home where the three pivots are level.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from .exceptions import NoIntersection, SingularConfiguration
+from .linalg import inv3
+
+__all__ = [
+    "trilaterate",
+    "trilaterate_eqs7to9",
+    "trilateration_jacobians",
+    "COLLINEAR_TOLERANCE",
+]
+
+# |n|^2 / (|e|^2 |f|^2) = sin^2 of the angle at pivot a below which the pivots count as collinear.
+COLLINEAR_TOLERANCE = 1e-12
+_CHUNK = 32768  # points per kernel call: temporaries stay in cache, ufunc overhead stays small
+_THREADS = max(1, min(2, os.cpu_count() or 1))
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=_THREADS, thread_name_prefix="trilaterate")
+    return _POOL
+
+
+def _kernel(p, l, out, ok):
+    """Closed form on one contiguous chunk: p (n, 9) row-major a,b,c; l (n, 3); out (n, 3).
+
+    ``ok`` (n,) bool receives whether the point has a unique apex-below root; the reason for
+    a failure is worked out again by :func:`_diagnose` (rare path).
+    """
+    ax, ay, az = p[:, 0], p[:, 1], p[:, 2]
+    ex = p[:, 3] - ax
+    ey = p[:, 4] - ay
+    ez = p[:, 5] - az
+    fx = p[:, 6] - ax
+    fy = p[:, 7] - ay
+    fz = p[:, 8] - az
+    nx = ey * fz
+    nx -= ez * fy
+    ny = ez * fx
+    ny -= ex * fz
+    nz = ex * fy
+    nz -= ey * fx
+    ee = ex * ex
+    ee += ey * ey
+    ee += ez * ez
+    ff = fx * fx
+    ff += fy * fy
+    ff += fz * fz
+    ef = ex * fx
+    ef += ey * fy
+    ef += ez * fz
+    nn = ee * ff
+    nn -= ef * ef  # = |n|^2 (Lagrange identity), det of the Gram matrix of e, f
+    la, lb, lc = l[:, 0], l[:, 1], l[:, 2]
+    la2 = la * la
+    k1 = ee + la2
+    k1 -= lb * lb
+    k1 *= 0.5
+    k2 = ff + la2
+    k2 -= lc * lc
+    k2 *= 0.5
+    # x = p_a + s e + t f + h n, with (s, t) from the Gram system, h from |x - p_a| = l_a.
+    inv = np.divide(1.0, nn)
+    s = k1 * ff
+    s -= k2 * ef
+    s *= inv
+    t = k2 * ee
+    t -= k1 * ef
+    t *= inv
+    h = s * k1
+    h += t * k2  # |s e + t f|^2 = s k1 + t k2
+    np.subtract(la2, h, out=h)
+    h *= inv
+    # valid: collinearity margin, real root, plane not vertical (nz != 0 picks "below")
+    ee *= ff
+    ee *= COLLINEAR_TOLERANCE
+    np.greater(nn, ee, out=ok)
+    ok &= h >= 0.0
+    ok &= nz != 0.0
+    np.sqrt(h, out=h)
+    h *= np.sign(nz)
+    np.negative(h, out=h)  # the root below the pivot plane
+    o = out[:, 0]
+    np.multiply(s, ex, out=o)
+    o += ax
+    ex = t * fx
+    o += ex
+    ex = h * nx
+    o += ex
+    o = out[:, 1]
+    np.multiply(s, ey, out=o)
+    o += ay
+    ey = t * fy
+    o += ey
+    ey = h * ny
+    o += ey
+    o = out[:, 2]
+    np.multiply(s, ez, out=o)
+    o += az
+    ez = t * fz
+    o += ez
+    ez = h * nz
+    o += ez
+
+
+def _diagnose(p9, l3):
+    """The reason one point failed (the slow path of :func:`trilaterate`)."""
+    a, b, c = p9.reshape(3, 3)
+    e, f = b - a, c - a
+    n = np.cross(e, f)
+    if not n @ n > COLLINEAR_TOLERANCE * (e @ e) * (f @ f):
+        return SingularConfiguration(f"pivots are collinear: {p9.reshape(3, 3).tolist()} m")
+    if n[2] == 0.0:
+        return SingularConfiguration("the pivot plane is vertical: no root lies below it")
+    if np.any(l3 <= 0) or not np.all(np.isfinite(l3)):
+        return NoIntersection(f"leg lengths must be positive and finite, got {l3.tolist()} m")
+    return NoIntersection(
+        f"spheres |x - p_i| = l_i do not meet: lengths {l3.tolist()} m "
+        f"for pivots {p9.reshape(3, 3).tolist()} m")
+
+
+def trilaterate(pivots, lengths, *, strict: bool = True):
+    """Probe tip from pivots and leg lengths, the root with the apex below the pivots.
+
+    Closed form of Eqs. (1)-(3) (the paper's Eqs. (7)-(9) in a form without division by
+    pivot height differences; see the module docstring).
+
+    Parameters
+    ----------
+    pivots : (..., 3, 3) m
+        Pivot centres, legs a, b, c on axis -2.
+    lengths : (..., 3) m
+        Leg lengths l_a, l_b, l_c (pivot centre to tip).
+    strict : bool
+        True: raise on any point without a unique answer. False: return ``(tip, ok)``
+        with NaN rows where ``ok`` is False.
+
+    Returns
+    -------
+    tip : (..., 3) m
+        (and ``ok`` (...,) bool when ``strict`` is False)
+
+    Raises
+    ------
+    SingularConfiguration
+        Pivots collinear, or their plane vertical (no root is below it).
+    NoIntersection
+        The three spheres do not meet.
+    """
+    p = np.asarray(pivots, dtype=float)
+    l = np.asarray(lengths, dtype=float)
+    if p.shape[-2:] != (3, 3):
+        raise ValueError(f"pivots must have shape (..., 3, 3), got {p.shape}")
+    if l.shape[-1:] != (3,) or l.shape[:-1] != p.shape[:-2]:
+        raise ValueError(f"lengths must have shape {p.shape[:-2] + (3,)}, got {l.shape}")
+    batch = l.shape[:-1]
+    n = int(np.prod(batch, dtype=np.int64))
+    pf = np.ascontiguousarray(p.reshape(n, 9))
+    lf = np.ascontiguousarray(l.reshape(n, 3))
+    out = np.empty((n, 3))
+    ok = np.empty(n, dtype=bool)
+    starts = range(0, n, _CHUNK)
+
+    def job(i):
+        j = min(i + _CHUNK, n)
+        _kernel(pf[i:j], lf[i:j], out[i:j], ok[i:j])
+
+    if n > 4 * _CHUNK and _THREADS > 1:
+        list(_pool().map(job, starts))
+    else:
+        for i in starts:
+            job(i)
+    ok &= np.all(lf > 0, axis=-1)  # NaN inputs fail here or propagate to NaN tips
+    ok &= np.isfinite(out[:, 2])
+    if strict:
+        if not ok.all():
+            k = int(np.argmin(ok))
+            exc = _diagnose(pf[k], lf[k])
+            where = f" (at index {tuple(int(v) for v in np.unravel_index(k, batch))})" if batch else ""
+            raise type(exc)(str(exc) + where)
+        return out.reshape(batch + (3,))
+    out[~ok] = np.nan
+    return out.reshape(batch + (3,)), ok.reshape(batch)
+
+
+def trilateration_jacobians(tip, pivots, lengths):
+    """First-order sensitivities of the tip to the lengths and to the pivots.
+
+    Differentiating ``|x - p_i|^2 = l_i^2`` gives ``N dx = diag(l) dl + (n_i . dp_i)_i`` with
+    rows ``n_i = x - p_i`` of N.
+
+    Returns
+    -------
+    d_dl : (..., 3, 3)
+        ``d_dl[..., k, i] = d x_k / d l_i``.
+    d_dp : (..., 3, 3, 3)
+        ``d_dp[..., k, i, j] = d x_k / d p_{i, j}`` (pivot i, coordinate j).
+    """
+    x = np.asarray(tip, dtype=float)
+    p = np.asarray(pivots, dtype=float)
+    l = np.asarray(lengths, dtype=float)
+    nrows = x[..., None, :] - p
+    ninv = inv3(nrows)  # (..., 3, 3), ninv[..., k, i]
+    d_dl = ninv * l[..., None, :]
+    d_dp = ninv[..., :, :, None] * nrows[..., None, :, :]
+    return d_dl, d_dp
+
+
+def trilaterate_eqs7to9(pivots, lengths, reference: int = 1):
+    """The paper's explicit elimination, Eqs. (7)-(9), for the record.
+
+    Coordinates are shifted so the reference pivot i (index 0, 1, 2 = a, b, c; the paper's
+    Fig 4 holds b stationary) has z_i = 0, as in the paper ("the stationary point will have
+    z = -z_i, and z_i = 0"). With c_k = l_k^2 - x_k^2 - y_k^2 - z_k^2, subtracting Eq (i)
+    from Eqs (in) and (ip) gives two planes; eliminating z between them gives x = A + B y
+    (Eq 9), back-substitution z = F + D y (Eq 8), and Eq (i) a quadratic u y^2 + v y + w = 0
+    (Eq 7). The apex-below root is taken. Divides by z_in and by a 2x2 determinant of height
+    differences: undefined (raises) where the pivots are level, e.g. at home.
+
+    Parameters and returns as :func:`trilaterate` (strict).
+    """
+    p = np.array(pivots, dtype=float)
+    l = np.asarray(lengths, dtype=float)
+    i, inn, ip = reference, (reference + 1) % 3, (reference - 1) % 3
+    shift = p[..., i, 2].copy()
+    p[..., :, 2] -= shift[..., None]
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    c = l**2 - x**2 - y**2 - z**2
+    # plane (k) - (i):  -2 (x_k - x_i) X - 2 (y_k - y_i) Y - 2 z_k Z = c_k - c_i   (z_i = 0)
+    zin, zip_ = z[..., inn], z[..., ip]
+    # eliminate Z: multiply (in) by z_ip and (ip) by z_in and subtract
+    gin, gip = c[..., inn] - c[..., i], c[..., i] - c[..., ip]
+    # (in): 2(x_i - x_in) X + 2(y_i - y_in) Y - 2 z_in Z = gin
+    # (ip) rewritten as (i) - (ip): 2(x_ip - x_i) X + 2(y_ip - y_i) Y + 2 z_ip Z = gip
+    ax_in, ay_in = 2 * (x[..., i] - x[..., inn]), 2 * (y[..., i] - y[..., inn])
+    ax_ip, ay_ip = 2 * (x[..., ip] - x[..., i]), 2 * (y[..., ip] - y[..., i])
+    # z_ip * (in) + z_in * (ip):  (z_ip ax_in + z_in ax_ip) X + (z_ip ay_in + z_in ay_ip) Y = z_ip gin + z_in gip
+    cx = zip_ * ax_in + zin * ax_ip
+    cy = zip_ * ay_in + zin * ay_ip
+    rhs = zip_ * gin + zin * gip
+    if np.any(np.abs(zin) < 1e-12) or np.any(np.abs(cx) < 1e-15):
+        raise SingularConfiguration("Eqs (7)-(9) divide by pivot height differences, which are zero here")
+    A = rhs / cx  # Eq (9): x = A + B y
+    B = -cy / cx
+    # Eq (8) from (in): Z = (ax_in X + ay_in Y - gin) / (2 z_in) = F + D y
+    F = (ax_in * A - gin) / (2 * zin)
+    D = (ax_in * B + ay_in) / (2 * zin)
+    # Eq (7): (i) |X - p_i|^2 = l_i^2 with X = A + B y, Z = F + D y, z_i = 0
+    u = 1 + B**2 + D**2
+    v = 2 * D * F + 2 * B * (A - x[..., i]) - 2 * y[..., i]
+    w = (A - x[..., i]) ** 2 + y[..., i] ** 2 + F**2 - l[..., i] ** 2
+    disc = v**2 - 4 * u * w
+    if np.any(disc < 0):
+        raise NoIntersection("spheres do not meet (Eq 7 has no real root)")
+    roots = np.stack([(-v + np.sqrt(disc)) / (2 * u), (-v - np.sqrt(disc)) / (2 * u)], -1)
+    zs = F[..., None] + D[..., None] * roots
+    k = np.argmin(zs, axis=-1)[..., None]
+    yy = np.take_along_axis(roots, k, -1)[..., 0]
+    return np.stack([A + B * yy, yy, F + D * yy + shift], axis=-1)

@@ -1,0 +1,1 @@
+"""The ``tetracmm`` command line: thin wrappers, no numerics of their own."""

@@ -1,0 +1,1 @@
+"""The MuJoCo virtual machine: the only package that imports mujoco and rerun."""
