@@ -10,6 +10,7 @@ paper's §5.4 identifies x and y of each path as linear functions of z).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from pathlib import Path
@@ -148,10 +149,10 @@ class Geometry:
         z = np.asarray(motors, dtype=float)
         return self.pivot_home + z[..., :, None] * self.motor_direction
 
-    @property
+    @functools.cached_property
     def leg_directions(self) -> np.ndarray:
         """Unit leg vectors (apex to pivot) in the frame's body coordinates, rows a, b, c."""
-        return frame_leg_directions(self.leg_angles)
+        return _readonly(frame_leg_directions(self.leg_angles))
 
     def error_table(self, name: str) -> ErrorSources:
         """Table 1 column ``"design"`` or ``"actual"``."""

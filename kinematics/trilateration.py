@@ -24,6 +24,7 @@ from .linalg import inv3
 __all__ = [
     "trilaterate",
     "trilaterate_eqs7to9",
+    "trilaterate_plain",
     "trilateration_jacobians",
     "COLLINEAR_TOLERANCE",
 ]
@@ -202,6 +203,26 @@ def trilaterate(pivots, lengths, *, strict: bool = True):
         return out.reshape(batch + (3,))
     out[~ok] = np.nan
     return out.reshape(batch + (3,)), ok.reshape(batch)
+
+
+def trilaterate_plain(pivots, lengths):
+    """The same closed form written plainly (whole-array numpy, no chunks, no checks).
+
+    The reference for tests and the baseline of ``tetracmm bench``.
+    """
+    p = np.asarray(pivots, dtype=float)
+    l = np.asarray(lengths, dtype=float)
+    a, b, c = p[..., 0, :], p[..., 1, :], p[..., 2, :]
+    e, f = b - a, c - a
+    n = np.cross(e, f)
+    nn = np.sum(n * n, -1)
+    ee, ff, ef = np.sum(e * e, -1), np.sum(f * f, -1), np.sum(e * f, -1)
+    k1 = 0.5 * (ee + l[..., 0] ** 2 - l[..., 1] ** 2)
+    k2 = 0.5 * (ff + l[..., 0] ** 2 - l[..., 2] ** 2)
+    s = (k1 * ff - k2 * ef) / nn
+    t = (k2 * ee - k1 * ef) / nn
+    h = -np.sign(n[..., 2]) * np.sqrt((l[..., 0] ** 2 - (s * k1 + t * k2)) / nn)
+    return a + s[..., None] * e + t[..., None] * f + h[..., None] * n
 
 
 def trilateration_jacobians(tip, pivots, lengths):

@@ -1,0 +1,262 @@
+"""The workspace: every tip position the machine reaches within its limits.
+
+The algorithm: a Cartesian grid of candidate tips (pitch ``resolution``) over the box that
+the motor strokes can reach; each candidate is solved by :func:`~kinematics.mechanism.inverse`
+(layer by layer in z, each layer started from the one before) and kept if the configuration
+exists and breaks no limit: motor stroke, leg length (l_min, l_max), spherical-joint tilt, and
+the singular surface of the mechanism (``det(d tip / d motors)`` changing sign from home).
+The kept grid points are the point cloud; the volume is their voxel count times pitch^3,
+with half the boundary voxels as its uncertainty. The largest axis-aligned cube is found
+on the grid with a summed-volume table and the 100 mm cube of the paper's design goal is
+then checked on its faces at a finer pitch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy import ndimage
+
+from .geometry import Geometry
+from .mechanism import forward, home_pose, inverse, limit_violations, singular_margin
+
+_FACE_OFFSETS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+
+__all__ = ["Workspace", "compute_workspace", "reachable", "measuring_points", "largest_cube"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Workspace:
+    """Result of :func:`compute_workspace` (SI units).
+
+    Attributes
+    ----------
+    points : (n, 3) m            reachable grid points (the point cloud)
+    motors : (n, 3) m            their motor coordinates
+    resolution : m               grid pitch
+    origin : (3,) m              centre of grid cell (0, 0, 0)
+    occupancy : (nx, ny, nz) bool
+    volume, volume_uncertainty : m^3
+    bbox_min, bbox_max : (3,) m  of the reachable points
+    largest_cube_edge : m        conservative (cube between reachable grid centres)
+    largest_cube_center : (3,) m
+    cube_100mm_fits : bool       confirmed on the cube's faces at a finer pitch
+    cube_100mm_center : (3,) m or None
+    limits : tuple of str        the limits applied
+    rejected : dict              grid points rejected per limit (a point may break several)
+    """
+
+    points: np.ndarray
+    motors: np.ndarray
+    resolution: float
+    origin: np.ndarray
+    occupancy: np.ndarray
+    volume: float
+    volume_uncertainty: float
+    bbox_min: np.ndarray
+    bbox_max: np.ndarray
+    largest_cube_edge: float
+    largest_cube_center: np.ndarray
+    cube_100mm_fits: bool
+    cube_100mm_center: np.ndarray | None
+    limits: tuple
+    rejected: dict
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (SI): ``volume_m3``, ``bbox_min``, ``bbox_max``, ... ."""
+        return {
+            "volume_m3": self.volume,
+            "volume_uncertainty_m3": self.volume_uncertainty,
+            "bbox_min": self.bbox_min.tolist(),
+            "bbox_max": self.bbox_max.tolist(),
+            "largest_cube_edge_m": self.largest_cube_edge,
+            "largest_cube_center": self.largest_cube_center.tolist(),
+            "cube_100mm_fits": self.cube_100mm_fits,
+            "cube_100mm_center": None if self.cube_100mm_center is None else self.cube_100mm_center.tolist(),
+            "resolution_m": self.resolution,
+            "limits": list(self.limits),
+            "rejected_points": {k: int(v) for k, v in self.rejected.items()},
+            "points": len(self.points),
+        }
+
+    def boundary_mesh(self):
+        """The workspace's voxel surface as a ``trimesh.Trimesh`` (imports trimesh lazily)."""
+        import trimesh
+
+        transform = np.eye(4)
+        transform[:3, :3] *= self.resolution
+        transform[:3, 3] = self.origin
+        grid = trimesh.voxel.VoxelGrid(trimesh.voxel.encoding.DenseEncoding(self.occupancy), transform)
+        return grid.as_boxes()
+
+
+def reachable(geometry: Geometry, tips, *, initial=None):
+    """Which tips the machine reaches within all its limits.
+
+    Returns ``(ok, motors, rejected)``: ok (...,) bool, motors (..., 3) m (NaN where no
+    configuration exists), rejected: dict limit -> (...,) bool.
+    """
+    motors, found = inverse(geometry, tips, initial=initial, strict=False)
+    pose = forward(geometry, np.where(found[..., None], motors, 0.0), strict=False, check_limits=False)
+    rejected = limit_violations(geometry, pose)
+    rejected["no_solution"] = ~found | ~pose.ok
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rejected["singularity"] = ~(singular_margin(geometry, pose) > 0) & found
+    ok = ~np.any(np.stack(list(rejected.values())), axis=0)
+    return ok, motors, rejected
+
+
+def _motor_box(geometry, n=15):
+    lo, hi = geometry.motor_stroke
+    g = np.linspace(lo, hi, n)
+    z = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    pose = forward(geometry, z, strict=False, check_limits=False)
+    return pose.tip[pose.ok]
+
+
+def _summed_volume(occupancy):
+    sat = np.zeros(tuple(d + 1 for d in occupancy.shape), dtype=np.int64)
+    sat[1:, 1:, 1:] = occupancy.astype(np.int64).cumsum(0).cumsum(1).cumsum(2)
+    return sat
+
+
+def _central_full_block(sat, s, target):
+    """Start index of the all-True s x s x s block whose centre is nearest ``target`` (index units)."""
+    a = sat
+    tot = (a[s:, s:, s:] - a[:-s, s:, s:] - a[s:, :-s, s:] - a[s:, s:, :-s]
+           + a[:-s, :-s, s:] + a[:-s, s:, :-s] + a[s:, :-s, :-s] - a[:-s, :-s, :-s])
+    idx = np.argwhere(tot == s**3)
+    if len(idx) == 0:
+        return None
+    return idx[np.argmin(np.sum((idx + (s - 1) / 2.0 - target) ** 2, -1))]
+
+
+def largest_cube(occupancy: np.ndarray, target=None):
+    """Largest s such that an s x s x s block of True cells exists.
+
+    Returns ``(s, start)``: the start index of such a block, the one centred nearest
+    ``target`` (index units; the grid centre by default), None if s = 0.
+    Binary search over s on a summed-volume table.
+    """
+    target = (np.array(occupancy.shape) - 1) / 2.0 if target is None else np.asarray(target)
+    sat = _summed_volume(occupancy)
+    best, where = 0, None
+    lo, hi = 1, min(occupancy.shape)
+    while lo <= hi:
+        mid = (lo + hi) // 2
+        at = _central_full_block(sat, mid, target)
+        if at is not None:
+            best, where, lo = mid, at, mid + 1
+        else:
+            hi = mid - 1
+    return best, where
+
+
+def _cube_surface(center, edge, pitch):
+    n = max(2, int(np.ceil(edge / pitch)) + 1)
+    g = np.linspace(-edge / 2, edge / 2, n)
+    u, v = np.meshgrid(g, g, indexing="ij")
+    u, v = u.ravel(), v.ravel()
+    faces = []
+    for axis in range(3):
+        for side in (-edge / 2, edge / 2):
+            pts = np.empty((len(u), 3))
+            others = [k for k in range(3) if k != axis]
+            pts[:, axis] = side
+            pts[:, others[0]] = u
+            pts[:, others[1]] = v
+            faces.append(pts)
+    return np.asarray(center) + np.concatenate(faces)
+
+
+def compute_workspace(geometry: Geometry, *, resolution: float = 0.005, cube_edge: float = 0.100,
+                      check_pitch: float = 0.002, progress=None) -> Workspace:
+    """The workspace on a grid of pitch ``resolution`` (m); see the module docstring.
+
+    ``progress``, if given, is called as ``progress(done, total)`` after each z layer.
+    """
+    if not resolution > 0:
+        raise ValueError(f"resolution must be > 0, got {resolution}")
+    tips = _motor_box(geometry)
+    lo = np.floor(tips.min(0) / resolution) * resolution - resolution
+    hi = np.ceil(tips.max(0) / resolution) * resolution + resolution
+    shape = tuple(int(round((hi[k] - lo[k]) / resolution)) + 1 for k in range(3))
+    origin = lo
+    occupancy = np.zeros(shape, dtype=bool)
+    visited = np.zeros(shape, dtype=bool)
+    motors = np.full(shape + (3,), np.nan)
+    rejected: dict[str, int] = {}
+    home = home_pose(geometry)
+    seed = tuple(int(v) for v in np.round((home.tip - origin) / resolution))
+    frontier = np.zeros(shape, dtype=bool)
+    frontier[seed] = True
+    guess_all = np.zeros(shape + (3,))  # start of each frontier cell's inverse
+    waves = 0
+    while frontier.any():
+        idx = np.argwhere(frontier)
+        ok, z, rej = reachable(geometry, origin + idx * resolution, initial=guess_all[frontier])
+        visited[frontier] = True
+        cells = tuple(idx.T)
+        occupancy[cells] = ok
+        motors[cells] = z
+        for name, mask in rej.items():
+            rejected[name] = rejected.get(name, 0) + int(mask.sum())
+        # next wave: unvisited face neighbours of cells reached in this wave, started from them
+        new = np.zeros(shape, dtype=bool)
+        new[cells] = ok
+        frontier = ndimage.binary_dilation(new) & ~visited
+        nxt = np.argwhere(frontier)
+        guess = np.full((len(nxt), 3), np.nan)
+        for off in _FACE_OFFSETS:
+            nb = nxt + off
+            inside = np.all((nb >= 0) & (nb < shape), axis=-1)
+            nbc = tuple(np.where(inside[:, None], nb, 0).T)
+            use = inside & new[nbc] & np.isnan(guess[:, 0])
+            guess[use] = motors[nbc][use]
+        guess_all = np.zeros(shape + (3,))
+        guess_all[frontier] = guess
+        waves += 1
+        if progress is not None:
+            progress(int(visited.sum()), int(occupancy.sum()))
+    idx = np.argwhere(occupancy)
+    points = origin + idx * resolution
+    # boundary voxels: reachable cells with an unreachable face neighbour
+    pad = np.pad(occupancy, 1)
+    interior = pad[2:, 1:-1, 1:-1] & pad[:-2, 1:-1, 1:-1] & pad[1:-1, 2:, 1:-1] & \
+        pad[1:-1, :-2, 1:-1] & pad[1:-1, 1:-1, 2:] & pad[1:-1, 1:-1, :-2]
+    boundary = int((occupancy & ~interior).sum())
+    home_idx = (home.tip - origin) / resolution
+    s, start_idx = largest_cube(occupancy, home_idx)
+    edge = (s - 1) * resolution if s > 0 else 0.0
+    cube_center = origin + (np.asarray(start_idx) + (s - 1) / 2.0) * resolution if s > 0 else np.full(3, np.nan)
+    fits, center_100 = False, None
+    need = int(np.ceil(cube_edge / resolution - 1e-9)) + 1
+    if s >= need:
+        # the placement nearest the home tip of a cube of `need` samples, checked on its faces finely
+        at = _central_full_block(_summed_volume(occupancy), need, home_idx)
+        c = origin + (at + (need - 1) / 2.0) * resolution
+        ok, _, _ = reachable(geometry, _cube_surface(c, cube_edge, check_pitch))
+        fits, center_100 = bool(ok.all()), c
+    return Workspace(
+        points=points, motors=motors[occupancy], resolution=resolution, origin=origin,
+        occupancy=occupancy, volume=float(len(points) * resolution**3),
+        volume_uncertainty=float(0.5 * boundary * resolution**3),
+        bbox_min=points.min(0), bbox_max=points.max(0), largest_cube_edge=float(edge),
+        largest_cube_center=cube_center, cube_100mm_fits=fits, cube_100mm_center=center_100,
+        limits=tuple(sorted(rejected)), rejected=rejected,
+    )
+
+
+def measuring_points(geometry: Geometry, *, edge: float = 0.100) -> np.ndarray:
+    """The 30 measuring points of the paper's experiment (Figs 10-12), (30, 3) m.
+
+    A fixed, documented set: the 27 points of a 3 x 3 x 3 grid spanning a cube of ``edge``
+    (the paper's 100 mm design cube) centred on the home tip, then three points off the grid
+    at (+-edge/4) offsets, so that not every point has two pivots level. Numbered as the rows.
+    """
+    c = home_pose(geometry).tip
+    g = np.array([-0.5, 0.0, 0.5]) * edge
+    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    extra = np.array([[0.25, 0.25, 0.25], [-0.25, 0.25, -0.25], [0.25, -0.25, -0.25]]) * edge
+    return c + np.concatenate([grid, extra])

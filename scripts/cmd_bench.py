@@ -1,0 +1,70 @@
+"""``tetracmm bench``: throughput of the hot paths against a plain baseline in the same run.
+
+Each section is a function in :data:`SECTIONS` returning rows
+``(name, items, fast_seconds, baseline_seconds, baseline_name)``; times are the best of
+``--repeat`` runs. Ratios, not absolute times, are the figure to compare across machines.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .common import dump_json
+
+__all__ = ["register", "SECTIONS", "best_time"]
+
+
+def best_time(fn, repeat: int) -> float:
+    """Best wall time of ``repeat`` calls of ``fn()`` (seconds)."""
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def bench_trilateration(g, repeat: int, n: int = 1_000_000):
+    from kinematics import trilaterate, trilaterate_plain
+
+    rng = np.random.default_rng(0)
+    pivots = g.pivots(rng.uniform(*g.motor_stroke, size=(n, 3)))
+    tips = np.array([0.0, 0.0, -0.325]) + rng.normal(0.0, 0.03, size=(n, 3))
+    lengths = np.linalg.norm(pivots - tips[:, None, :], axis=-1)
+    fast = best_time(lambda: trilaterate(pivots, lengths), repeat)
+    plain = best_time(lambda: trilaterate_plain(pivots, lengths), repeat)
+    return [("trilaterate (closed form, Eqs 7-9)", n, fast, plain, "plain numpy")]
+
+
+SECTIONS = [bench_trilateration]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="throughput of the hot paths vs a plain baseline")
+    p.add_argument("--repeat", type=int, default=5, help="runs per timing; the best counts (default 5)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from kinematics import load_geometry
+
+    if args.repeat < 1:
+        raise ValueError(f"--repeat must be >= 1, got {args.repeat}")
+    g = load_geometry(args.config)
+    rows = []
+    for section in SECTIONS:
+        rows.extend(section(g, args.repeat))
+    out = [{"name": name, "items": n, "seconds": fast, "items_per_second": n / fast,
+            "baseline": base_name, "baseline_seconds": base, "speedup": base / fast}
+           for name, n, fast, base, base_name in rows]
+    if args.json:
+        dump_json(out)
+        return 0
+    print(f"{'benchmark':44s} {'items':>9s} {'time':>10s} {'items/s':>10s} {'baseline':>10s} {'speed-up':>8s}")
+    for r in out:
+        print(f"{r['name']:44s} {r['items']:9d} {r['seconds'] * 1e3:8.1f}ms {r['items_per_second']:10.3g} "
+              f"{r['baseline_seconds'] * 1e3:8.1f}ms {r['speedup']:7.1f}x  ({r['baseline']})")
+    return 0
