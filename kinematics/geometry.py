@@ -305,6 +305,9 @@ def geometry_from_dict(data: Mapping, source: str | None = None) -> Geometry:
     _check_known(data)
     name = str(_get(data, "machine.name", default="unnamed machine"))
     leg_angles = np.radians(_get(data, "frame.leg_angles_deg", kind=(3,)))
+    if not np.all((leg_angles > 0) & (leg_angles < 2 * math.pi / 3)):
+        raise ConfigError("frame.leg_angles_deg", "angles between the legs must lie in (0, 120) deg "
+                          f"(the legs must meet below the pivots), got {np.degrees(leg_angles).tolist()}")
     if "pivots" in data and "layout" in data:
         raise ConfigError("pivots", "give either [layout] or [pivots], not both")
     if "pivots" in data:

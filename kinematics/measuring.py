@@ -190,13 +190,16 @@ def measure(geometry: Geometry, encoders, lengths, *, mode: str = "encoder", ref
     else:
         tip, ok_t = trilaterate(pivots, np.where(ok[..., None], l, 1.0), strict=False)
         ok = ok & ok_t
-    d_dl, d_dp = trilateration_jacobians(tip, pivots, l)
-    if mode == "paper":
-        dz_dl = _paper_height_jacobian(geometry, pivots, l, motors, i, beta)
-        d_dz = np.einsum("...kij,ij->...ki", d_dp, geometry.motor_direction)
-        d_dl = d_dl + d_dz @ dz_dl
-    with np.errstate(invalid="ignore"):
-        gain = _gain(np.where(ok[..., None, None], d_dl, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):  # level pivots: paper-mode gain is inf
+        d_dl, d_dp = trilateration_jacobians(tip, pivots, l)
+        if mode == "paper":
+            dz_dl = _paper_height_jacobian(geometry, pivots, l, motors, i, beta)
+            d_dz = np.einsum("...kij,ij->...ki", d_dp, geometry.motor_direction)
+            d_dl = d_dl + d_dz @ dz_dl
+        d_dl = np.where(ok[..., None, None] & np.all(np.isfinite(d_dl), axis=(-2, -1))[..., None, None],
+                        d_dl, np.inf)
+        gain = np.where(np.all(np.isfinite(d_dl), axis=(-2, -1)),
+                        _gain(np.where(np.isfinite(d_dl), d_dl, 0.0)), np.inf)
     if not strict:
         tip = np.where(ok[..., None], tip, np.nan)
         gain = np.where(ok, gain, np.nan)

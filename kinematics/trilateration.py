@@ -185,7 +185,8 @@ def trilaterate(pivots, lengths, *, strict: bool = True):
 
     def job(i):
         j = min(i + _CHUNK, n)
-        _kernel(pf[i:j], lf[i:j], out[i:j], ok[i:j])
+        with np.errstate(all="ignore"):  # bad points are flagged in `ok`, not warned about
+            _kernel(pf[i:j], lf[i:j], out[i:j], ok[i:j])
 
     if n > 4 * _CHUNK and _THREADS > 1:
         list(_pool().map(job, starts))

@@ -251,12 +251,17 @@ def compute_workspace(geometry: Geometry, *, resolution: float = 0.005, cube_edg
 def measuring_points(geometry: Geometry, *, edge: float = 0.100) -> np.ndarray:
     """The 30 measuring points of the paper's experiment (Figs 10-12), (30, 3) m.
 
-    A fixed, documented set: the 27 points of a 3 x 3 x 3 grid spanning a cube of ``edge``
-    (the paper's 100 mm design cube) centred on the home tip, then three points off the grid
-    at (+-edge/4) offsets, so that not every point has two pivots level. Numbered as the rows.
+    A fixed, documented set spread like Fig 10 over the paper's 100 mm design cube centred
+    on the home tip: a 6 x 5 grid in xy (x at -50, -30, -10, 10, 30, 50 mm, y at -50, -25, 0,
+    25, 50 mm from the centre, for ``edge`` = 100 mm), each point at one of three heights
+    (-50, 0, +50 mm) by ``(ix + iy) mod 3``, so every xy position and every height occurs and
+    the points near the centre have nearly level pivots (where the paper mode's gain is
+    largest). Numbered 1..30 as the rows: y outer, x inner.
     """
     c = home_pose(geometry).tip
-    g = np.array([-0.5, 0.0, 0.5]) * edge
-    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    extra = np.array([[0.25, 0.25, 0.25], [-0.25, 0.25, -0.25], [0.25, -0.25, -0.25]]) * edge
-    return c + np.concatenate([grid, extra])
+    xs = np.linspace(-0.5, 0.5, 6) * edge
+    ys = np.linspace(-0.5, 0.5, 5) * edge
+    iy, ix = np.meshgrid(np.arange(5), np.arange(6), indexing="ij")
+    iy, ix = iy.ravel(), ix.ravel()
+    z = ((ix + iy) % 3 - 1) * 0.5 * edge
+    return c + np.stack([xs[ix], ys[iy], z], axis=-1)

@@ -59,9 +59,9 @@ def workspace_figure(ws, path, points=None) -> Path:
     extz = [x0 - h / 2, x0 + (occ.shape[0] - 0.5) * h, z0 - h / 2, z0 + (occ.shape[2] - 0.5) * h]
     axz.imshow(occ[:, j, :].T, origin="lower", extent=extz, cmap="Blues", vmin=0, vmax=1.4)
     if points is not None:
-        near = np.abs(p[:, 1]) < 1e-6
-        axz.scatter(p[near, 0], p[near, 2], s=22, c="red", edgecolors="white", linewidths=0.5)
-    axz.set(xlabel="x (mm)", ylabel="z (mm)", aspect="equal", title="Section y = 0 (xz plane)")
+        axz.scatter(p[:, 0], p[:, 2], s=22, c="red", edgecolors="white", linewidths=0.5, alpha=0.8)
+    axz.set(xlabel="x (mm)", ylabel="z (mm)", aspect="equal",
+            title="Section y = 0 (xz plane), all points projected")
     fig.suptitle(f"tetracmm workspace, grid {h:g} mm; largest cube {ws.largest_cube_edge * 1e3:.0f} mm; "
                  f"100 mm cube {'fits' if ws.cube_100mm_fits else 'does not fit'}")
     return save(fig, path)

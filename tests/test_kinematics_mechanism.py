@@ -1,0 +1,104 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from kinematics import (OutOfWorkspace, forward, home_pose, inverse, motor_jacobian,
+                        singular_margin)
+
+from conftest import random_motors
+
+
+def test_home(geometry):
+    pose = home_pose(geometry)
+    assert np.allclose(pose.tip, [0.0, 0.0, -0.32452613242053826], atol=1e-15)
+    assert np.allclose(pose.lengths, 0.425, atol=1e-15)
+    assert np.allclose(pose.rotation, np.eye(3), atol=1e-15)
+    # the nominal numbers of DESIGN §3: R = 274.4226 mm
+    assert np.allclose(np.hypot(*geometry.pivot_home[:, :2].T), 0.2744226473455995, atol=1e-15)
+
+
+def test_forward_is_exact(geometry, rng):
+    pose = forward(geometry, random_motors(geometry, rng, 2000))
+    u = (pose.pivots - pose.tip[:, None, :]) / pose.lengths[..., None]
+    for (i, j), theta in zip(((0, 1), (1, 2), (2, 0)), geometry.leg_angles):
+        ang = np.arccos(np.clip(np.sum(u[:, i] * u[:, j], -1), -1, 1))
+        assert np.max(np.abs(ang - np.radians(68.0))) <= 1e-10
+        assert theta == pytest.approx(np.radians(68.0), abs=0)
+    dist = np.linalg.norm(pose.pivots - pose.tip[:, None, :], axis=-1)
+    assert np.max(np.abs(dist - pose.lengths)) <= 1e-12
+    # the rotation is a proper rotation and maps the body legs onto the world legs
+    r = pose.rotation
+    assert np.max(np.abs(r @ np.swapaxes(r, -1, -2) - np.eye(3))) <= 1e-12
+    assert np.allclose(np.linalg.det(r), 1.0, atol=1e-12)
+    assert np.max(np.abs(np.einsum("nij,lj->nli", r, geometry.leg_directions) - u)) <= 1e-12
+
+
+def test_round_trips(geometry, rng):
+    motors = random_motors(geometry, rng, 3000)
+    pose = forward(geometry, motors)
+    back = inverse(geometry, pose.tip)
+    assert np.max(np.abs(back - motors)) <= 1e-12
+    assert np.max(np.abs(forward(geometry, back).tip - pose.tip)) <= 1e-12
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.tuples(*[st.floats(-0.05, 0.05)] * 2), st.floats(-0.05, 0.05))
+def test_forward_of_inverse_is_identity(geometry, xy, dz):
+    tip = home_pose(geometry).tip + np.array([xy[0], xy[1], dz])
+    assert np.max(np.abs(forward(geometry, inverse(geometry, tip)).tip - tip)) <= 1e-12
+
+
+def test_batch_shapes(geometry, rng):
+    motors = random_motors(geometry, rng, 12).reshape(3, 4, 3)
+    pose = forward(geometry, motors)
+    assert pose.tip.shape == (3, 4, 3) and pose.pivots.shape == (3, 4, 3, 3)
+    assert pose.lengths.shape == (3, 4, 3) and pose.rotation.shape == (3, 4, 3, 3)
+    assert pose.ok.shape == (3, 4)
+    single = forward(geometry, motors[1, 2])
+    assert single.tip.shape == (3,)
+    assert np.array_equal(single.tip, pose.tip[1, 2])
+    assert inverse(geometry, pose.tip).shape == (3, 4, 3)
+    assert inverse(geometry, single.tip).shape == (3,)
+
+
+def test_motor_jacobian_matches_central_differences(geometry, rng):
+    motors = random_motors(geometry, rng, 10)
+    jac = motor_jacobian(geometry, forward(geometry, motors))
+    h = 1e-6
+    for i in range(3):
+        dz = np.zeros(3)
+        dz[i] = h
+        num = (forward(geometry, motors + dz).tip - forward(geometry, motors - dz).tip) / (2 * h)
+        assert np.allclose(jac[..., i], num, rtol=1e-7, atol=1e-9)
+
+
+def test_singular_surface_lies_beyond_the_joint_tilt_limit(geometry, rng):
+    z = rng.uniform(*geometry.motor_stroke, size=(50_000, 3))
+    pose = forward(geometry, z, strict=False, check_limits=False)
+    margin = singular_margin(geometry, pose)
+    within = pose.tilt.max(-1) <= geometry.joint_tilt_max
+    assert np.all(margin[within] > 0.05)
+    assert np.any(margin[~within] < 0)  # the fold exists: the tilt limit is what keeps it out
+
+
+def test_limits_raise_with_their_name(geometry):
+    with pytest.raises(OutOfWorkspace, match="motor_stroke") as info:
+        forward(geometry, [0.2, 0.0, 0.0])
+    assert info.value.limit == "motor_stroke"
+    with pytest.raises(OutOfWorkspace, match="unreachable"):
+        inverse(geometry, [0.4, 0.0, 0.0])
+    with pytest.raises(OutOfWorkspace, match="motor_stroke"):
+        inverse(geometry, [0.0, 0.0, -0.12])  # every motor 204.5 mm up
+    with pytest.raises(OutOfWorkspace, match="joint_tilt"):
+        forward(geometry, [0.15, -0.15, 0.0])
+    with pytest.raises(ValueError, match="shape"):
+        forward(geometry, [0.0, 0.0])
+    with pytest.raises(ValueError, match="finite"):
+        inverse(geometry, [0.0, np.nan, -0.3])
+
+
+def test_non_strict_marks_unreachable(geometry):
+    z, ok = inverse(geometry, [[0.4, 0.0, 0.0], [0.0, 0.0, -0.33]], strict=False)
+    assert ok.tolist() == [False, True]
+    assert np.all(np.isnan(z[0]))
