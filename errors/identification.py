@@ -1,0 +1,380 @@
+"""Full-parameter calibration: all geometric parameters at once from master-CMM tips (beyond §5.2-5.6).
+
+The machine is described by 21 geometric parameters (:data:`PARAMETER_NAMES`): the pivot
+centres at home ``h_i`` (9, m), the x and y slopes of the motor paths ``s_i`` (6; paper
+§5.4, ``p_i(z) = h_i + z_i (sx_i, sy_i, 1)``), the dead distances ``d_i`` (3, m; §5.6,
+``l_i = d_i + r_i``) and the frame's leg angles (3, rad; §5.5).
+
+At each calibration pose the machine reports its encoders ``z`` and lasers ``r`` and the
+master CMM measures the tip. With the encoders as the (exact) inputs, the model predicts
+both observations through the mechanism (:func:`kinematics.forward`): the tip, and the laser
+readings ``l_i(z) - d_i`` (the frame's closure). The residuals (6 per pose) are weighted by
+the CMM's and the lasers' standard deviations; ``scipy.optimize.least_squares`` minimises
+them with an analytic Jacobian.
+
+Identifiability. The parameters are scaled to metre equivalents (:data:`PARAMETER_SCALE`:
+slopes times the half stroke 0.15 m, angles times the home leg length 0.425 m), the weighted
+Jacobian's SVD gives the condition number and the null space (singular values below
+``rtol * s_max``), and QR with column pivoting chooses the parameters to fix (held at their
+prior values) in place of each unidentifiable combination. With the master CMM's frame as
+the coordinate system (set up as in §5.3) all 21 are identifiable from poses that move every
+motor; a free CMM frame (:data:`FRAME_NAMES`, ``frame=True``) adds the 6 rigid-motion
+combinations, a motor that never moves makes its two slopes unidentifiable, and without the
+lasers the dead distances are.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from kinematics import Geometry, forward, trilateration_jacobians
+from kinematics.exceptions import TetracmmError
+from kinematics.linalg import inv3
+from kinematics.mechanism import PAIRS
+
+__all__ = ["PARAMETER_NAMES", "PARAMETER_SCALE", "FRAME_NAMES", "IdentificationError",
+           "CalibrationData", "Identifiability", "Calibration", "geometry_vector",
+           "geometry_from_vector", "predict", "identification_jacobian", "measurement_jacobian",
+           "identifiability", "calibrate", "observability_index", "select_poses",
+           "predicted_tip_covariance"]
+
+_LEGS = "abc"
+PARAMETER_NAMES = tuple([f"h{c}_{leg}" for leg in _LEGS for c in "xyz"]
+                        + [f"s{c}_{leg}" for leg in _LEGS for c in "xy"]
+                        + [f"d_{leg}" for leg in _LEGS]
+                        + ["theta_ab", "theta_bc", "theta_ca"])
+PARAMETER_SCALE = np.array([1.0] * 9 + [0.15] * 6 + [1.0] * 3 + [0.425] * 3)
+FRAME_NAMES = ("tx", "ty", "tz", "rx", "ry", "rz")
+_FRAME_SCALE = np.array([1.0, 1.0, 1.0, 0.425, 0.425, 0.425])
+_I = np.array([p[0] for p in PAIRS])
+_J = np.array([p[1] for p in PAIRS])
+_SIGMA_FLOOR = 1e-10  # m: weights of noise-free sensors stay finite
+
+
+class IdentificationError(TetracmmError):
+    """Bad calibration input (shapes, too few poses, unknown parameter names)."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CalibrationData:
+    """What the calibration sees at n poses (SI).
+
+    encoders, lasers, tip_cmm : (n, 3) m
+        Motor encoders, laser readings r_i, and the master CMM's tip.
+    sigma_cmm : m            standard deviation of each CMM coordinate
+    sigma_laser : m          standard deviation of a laser reading
+    """
+
+    encoders: np.ndarray
+    lasers: np.ndarray
+    tip_cmm: np.ndarray
+    sigma_cmm: float
+    sigma_laser: float
+
+    def __post_init__(self):
+        arrs = [np.asarray(getattr(self, k), dtype=float) for k in ("encoders", "lasers", "tip_cmm")]
+        if any(a.ndim != 2 or a.shape[1] != 3 for a in arrs) or len({len(a) for a in arrs}) != 1:
+            raise IdentificationError("encoders, lasers and tip_cmm must all have shape (n, 3); got "
+                                      + ", ".join(str(a.shape) for a in arrs))
+        if not all(np.all(np.isfinite(a)) for a in arrs):
+            raise IdentificationError("calibration data must be finite")
+        for k, a in zip(("encoders", "lasers", "tip_cmm"), arrs):
+            object.__setattr__(self, k, a)
+        if not (self.sigma_cmm >= 0 and self.sigma_laser >= 0):
+            raise IdentificationError(f"sigmas must be >= 0, got {self.sigma_cmm}, {self.sigma_laser}")
+
+    def weights(self) -> np.ndarray:
+        """1/sigma of the 6 residuals of a pose (tip x, y, z, laser a, b, c), (6,) 1/m."""
+        return 1.0 / np.maximum(np.array([self.sigma_cmm] * 3 + [self.sigma_laser] * 3), _SIGMA_FLOOR)
+
+
+def geometry_vector(g: Geometry) -> np.ndarray:
+    """The 21 parameters of ``g`` in :data:`PARAMETER_NAMES` order, (21,)."""
+    return np.concatenate([g.pivot_home.ravel(), g.motor_direction[:, :2].ravel(),
+                           g.dead_distance, g.leg_angles])
+
+
+def geometry_from_vector(g: Geometry, v) -> Geometry:
+    """``g`` with the 21 parameters replaced by ``v`` (21,)."""
+    v = np.asarray(v, dtype=float)
+    if v.shape != (21,):
+        raise IdentificationError(f"parameter vector must have shape (21,), got {v.shape}")
+    direction = np.ones((3, 3))
+    direction[:, :2] = v[9:15].reshape(3, 2)
+    return g.with_changes(pivot_home=v[:9].reshape(3, 3), motor_direction=direction,
+                          dead_distance=v[15:18], leg_angles=v[18:21])
+
+
+def _pivot_jacobian(encoders) -> np.ndarray:
+    """d pivots / d params, (n, 9, 21): dp_i = dh_i + z_i (dsx_i, dsy_i, 0)."""
+    z = np.asarray(encoders, dtype=float)
+    out = np.zeros(z.shape[:-1] + (9, 21))
+    for i in range(3):
+        for c in range(3):
+            out[..., 3 * i + c, 3 * i + c] = 1.0
+        out[..., 3 * i + 0, 9 + 2 * i] = z[..., i]
+        out[..., 3 * i + 1, 9 + 2 * i + 1] = z[..., i]
+    return out
+
+
+def predict(g: Geometry, encoders):
+    """Model tip (n, 3) m and laser readings (n, 3) m at encoders (n, 3) m (mechanism forward)."""
+    pose = forward(g, encoders, strict=True, check_limits=False)
+    return pose.tip, pose.lengths - g.dead_distance
+
+
+def identification_jacobian(g: Geometry, encoders):
+    """Analytic d(tip, lasers)/d params at encoders (n, 3): returns (tip, lasers, jac (n, 6, 21)).
+
+    Lengths follow the law of cosines ``A dl = K dp + T dtheta``; the tip follows
+    trilateration ``dtip = d_dl dl + d_dp dp``; the lasers ``dr = dl - dd``.
+    """
+    pose = forward(g, encoders, strict=True, check_limits=False)
+    p, l, tip = pose.pivots, pose.lengths, pose.tip
+    n = l.shape[:-1]
+    c, s = np.cos(g.leg_angles), np.sin(g.leg_angles)
+    rows = np.arange(3)
+    li, lj = l[..., _I], l[..., _J]
+    a = np.zeros(n + (3, 3))
+    a[..., rows, _I] = 2.0 * (li - c * lj)
+    a[..., rows, _J] = 2.0 * (lj - c * li)
+    dpp = p[..., _I, :] - p[..., _J, :]  # (n, 3 pairs, 3)
+    k = np.zeros(n + (3, 9))
+    for r in range(3):
+        k[..., r, 3 * _I[r]:3 * _I[r] + 3] = 2.0 * dpp[..., r, :]
+        k[..., r, 3 * _J[r]:3 * _J[r] + 3] = -2.0 * dpp[..., r, :]
+    gp = _pivot_jacobian(pose.motors)
+    rhs = k @ gp
+    rhs[..., rows, 18 + rows] += -2.0 * li * lj * s
+    dl = inv3(a) @ rhs  # (n, 3, 21)
+    d_dl, d_dp = trilateration_jacobians(tip, p, l)
+    dtip = d_dl @ dl + d_dp.reshape(n + (3, 9)) @ gp
+    dlas = dl.copy()
+    dlas[..., rows, 15 + rows] -= 1.0
+    return tip, l - g.dead_distance, np.concatenate([dtip, dlas], axis=-2)
+
+
+def measurement_jacobian(g: Geometry, encoders, lasers):
+    """The encoder-mode measuring model's d tip / d params, (n, 3, 21), and its tip (n, 3).
+
+    ``tip = trilaterate(h + z s, d + r)``; the leg angles do not enter (zero columns).
+    """
+    from kinematics import measure
+
+    m = measure(g, encoders, np.asarray(lasers) + g.dead_distance, mode="encoder")
+    d_dl, d_dp = trilateration_jacobians(m.tip, m.pivots, m.lengths)
+    n = m.tip.shape[:-1]
+    jac = d_dp.reshape(n + (3, 9)) @ _pivot_jacobian(encoders)
+    jac[..., 15:18] = d_dl
+    return m.tip, jac
+
+
+def predicted_tip_covariance(g: Geometry, encoders, lasers, covariance) -> np.ndarray:
+    """Tip covariance (n, 3, 3) m^2 of the measuring model from a parameter covariance (21, 21)."""
+    _, jac = measurement_jacobian(g, encoders, lasers)
+    return jac @ np.asarray(covariance) @ np.swapaxes(jac, -1, -2)
+
+
+def _frame_jacobian(tip) -> np.ndarray:
+    """d(R tip + t)/d(t, rotvec) at zero rotation, (n, 6, 6) (laser rows zero)."""
+    n = tip.shape[:-1]
+    out = np.zeros(n + (6, 6))
+    out[..., :3, :3] = np.eye(3)
+    x, y, z = tip[..., 0], tip[..., 1], tip[..., 2]
+    zero = np.zeros_like(x)
+    out[..., :3, 3:] = -np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                                  np.stack([-y, x, zero], -1)], -2)
+    return out
+
+
+def _scaled_jacobian(g, data: CalibrationData, frame: bool):
+    tip, las, jac = identification_jacobian(g, data.encoders)
+    if frame:
+        jac = np.concatenate([jac, _frame_jacobian(tip)], axis=-1)
+    scale = np.concatenate([PARAMETER_SCALE, _FRAME_SCALE]) if frame else PARAMETER_SCALE
+    w = data.weights()
+    return (jac * w[:, None] / scale).reshape(-1, jac.shape[-1]), scale
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Identifiability:
+    """SVD analysis of the scaled, weighted identification Jacobian.
+
+    Attributes
+    ----------
+    names : tuple of str           the parameters analysed (21, plus 6 frame ones if free)
+    singular_values : (p,)         of the scaled Jacobian, descending (1/m-equivalent units)
+    condition_number : float       s_max / s_min over the identifiable parameters kept free
+    rank : int
+    null_space : (p - rank, p)     unidentifiable combinations (scaled parameters)
+    combinations : list of dict    each null vector as {name: loading} (|loading| > 0.05)
+    fixed : tuple of str           parameters held at their prior values instead
+    free : tuple of str
+    """
+
+    names: tuple
+    singular_values: np.ndarray
+    condition_number: float
+    rank: int
+    null_space: np.ndarray
+    combinations: list
+    fixed: tuple
+    free: tuple
+
+
+def identifiability(g: Geometry, data: CalibrationData, *, frame: bool = False, use_lasers: bool = True,
+                    rtol: float = 1e-8, max_sigma: float = 1e-3) -> Identifiability:
+    """SVD, condition number and null space of the identification problem at ``g`` (see module).
+
+    A singular value s of the weighted, scaled Jacobian is the inverse standard deviation (in
+    metre equivalents) of its parameter combination. A combination counts as unidentifiable
+    if ``s < rtol * s_max`` (numerically null) or ``1 / s > max_sigma`` (so poorly determined
+    that it is no calibration: by default worse than 1 mm; e.g. the tilt of the whole machine
+    against a free CMM frame, seen only through the second-order change of the motor-path
+    scale).
+    """
+    jac, _ = _scaled_jacobian(g, data, frame)
+    if not use_lasers:
+        jac = jac.reshape(len(data.encoders), 6, -1)[:, :3].reshape(-1, jac.shape[-1])
+    names = PARAMETER_NAMES + (FRAME_NAMES if frame else ())
+    sv, vt = np.linalg.svd(jac, full_matrices=True)[1:]
+    rank = int(np.sum(sv > max(rtol * sv[0], 1.0 / max_sigma)))
+    null = vt[rank:]
+    combos = [{names[j]: float(v[j]) for j in np.argsort(-np.abs(v)) if abs(v[j]) > 0.05} for v in null]
+    _, _, piv = scipy.linalg.qr(jac, mode="economic", pivoting=True)
+    fixed = tuple(names[j] for j in sorted(piv[rank:]))
+    free_idx = sorted(piv[:rank])
+    sv_free = np.linalg.svd(jac[:, free_idx], compute_uv=False)
+    return Identifiability(names=names, singular_values=sv, condition_number=float(sv_free[0] / sv_free[-1]),
+                           rank=rank, null_space=null, combinations=combos, fixed=fixed,
+                           free=tuple(names[j] for j in free_idx))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Calibration:
+    """Result of :func:`calibrate`.
+
+    Attributes
+    ----------
+    geometry : Geometry            the calibrated machine
+    vector : (21,)                 its parameters (PARAMETER_NAMES order)
+    covariance : (21, 21)          sigma^2 (J^T W J)^-1 with the a-priori sigmas; zero rows and
+                                   columns for fixed parameters
+    sigma : (21,)                  sqrt of its diagonal (SI: m, 1, m, rad)
+    identifiability : Identifiability
+    residual_rms_tip, residual_rms_laser : m   RMS of the final residuals
+    chi2_per_dof : float           weighted cost / (6 n - free); about 1 if the model fits
+    nfev : int
+    """
+
+    geometry: Geometry
+    vector: np.ndarray
+    covariance: np.ndarray
+    sigma: np.ndarray
+    identifiability: Identifiability
+    residual_rms_tip: float
+    residual_rms_laser: float
+    chi2_per_dof: float
+    nfev: int
+
+
+def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, rtol: float = 1e-8,
+              max_sigma: float = 1e-3) -> Calibration:
+    """Identify all identifiable parameters from ``data``, starting at (and fixing others to) ``prior``.
+
+    Parameters
+    ----------
+    prior : Geometry
+        Start and values of fixed parameters (the nominal machine or the paper's calibration).
+    data : CalibrationData
+    fixed : iterable of str, optional
+        Parameters to hold; by default those :func:`identifiability` finds unidentifiable.
+    rtol, max_sigma : float
+        Thresholds of the identifiability analysis (see :func:`identifiability`).
+    """
+    n = len(data.encoders)
+    if n < 4:
+        raise IdentificationError(f"need at least 4 calibration poses, got {n}")
+    ident = identifiability(prior, data, rtol=rtol, max_sigma=max_sigma)
+    fix = ident.fixed if fixed is None else tuple(fixed)
+    unknown = [f for f in fix if f not in PARAMETER_NAMES]
+    if unknown:
+        raise IdentificationError(f"unknown parameter names {unknown}; expected {PARAMETER_NAMES}")
+    free = np.array([nm not in fix for nm in PARAMETER_NAMES])
+    v0 = geometry_vector(prior)
+    w = data.weights()
+    obs = np.concatenate([data.tip_cmm, data.lasers], axis=-1)
+
+    def at(u):
+        v = v0.copy()
+        v[free] += u / PARAMETER_SCALE[free]
+        return geometry_from_vector(prior, v)
+
+    def fun(u):
+        tip, las = predict(at(u), data.encoders)
+        return ((np.concatenate([tip, las], -1) - obs) * w).ravel()
+
+    def jac(u):
+        _, _, j = identification_jacobian(at(u), data.encoders)
+        return (j * w[:, None] / PARAMETER_SCALE)[..., free].reshape(6 * n, -1)
+
+    sol = scipy.optimize.least_squares(fun, np.zeros(int(free.sum())), jac=jac, method="lm",
+                                       xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200)
+    g = at(sol.x)
+    jf = jac(sol.x)
+    cov_u = np.linalg.inv(jf.T @ jf)
+    cov = np.zeros((21, 21))
+    s = PARAMETER_SCALE[free]
+    cov[np.ix_(free, free)] = cov_u / np.outer(s, s)
+    res = (sol.fun.reshape(n, 6) / w)
+    dof = max(6 * n - int(free.sum()), 1)
+    final_ident = identifiability(g, data, rtol=rtol, max_sigma=max_sigma) if fixed is None else ident
+    return Calibration(geometry=g, vector=geometry_vector(g), covariance=cov, sigma=np.sqrt(np.diag(cov)),
+                       identifiability=final_ident,
+                       residual_rms_tip=float(np.sqrt(np.mean(res[:, :3] ** 2))),
+                       residual_rms_laser=float(np.sqrt(np.mean(res[:, 3:] ** 2))),
+                       chi2_per_dof=float(np.sum(sol.fun ** 2) / dof), nfev=int(sol.nfev))
+
+
+def observability_index(g: Geometry, encoders, *, sigma_cmm: float, sigma_laser: float) -> float:
+    """Borm & Menq's O1: (prod of the scaled Jacobian's singular values)^(1/p) / sqrt(poses)."""
+    z = np.asarray(encoders, dtype=float)
+    data = CalibrationData(z, np.zeros_like(z), np.zeros_like(z), sigma_cmm, sigma_laser)
+    jac, _ = _scaled_jacobian(g, data, False)
+    sv = np.linalg.svd(jac, compute_uv=False)
+    return float(np.exp(np.mean(np.log(np.maximum(sv, 1e-300)))) / np.sqrt(len(z)))
+
+
+def select_poses(g: Geometry, candidates, n: int, *, sigma_cmm: float, sigma_laser: float,
+                 ridge: float = 1e-6) -> np.ndarray:
+    """Indices of ``n`` candidate poses (motors (m, 3) m) chosen greedily for D-optimality.
+
+    Each step adds the candidate that most increases ``log det(J^T J)`` of the scaled
+    identification Jacobian (the product of its singular values, hence :func:`observability_index`),
+    by the matrix determinant lemma ``det(M + J_k^T J_k) = det M det(I + J_k M^-1 J_k^T)``.
+    ``ridge`` (relative to the pool's mean information) regularises the first steps.
+    """
+    z = np.asarray(candidates, dtype=float)
+    if z.ndim != 2 or z.shape[1] != 3:
+        raise IdentificationError(f"candidates must have shape (m, 3), got {z.shape}")
+    if not 1 <= n <= len(z):
+        raise IdentificationError(f"cannot select {n} poses from {len(z)} candidates")
+    data = CalibrationData(z, np.zeros_like(z), np.zeros_like(z), sigma_cmm, sigma_laser)
+    jc = _scaled_jacobian(g, data, False)[0].reshape(len(z), 6, 21)
+    info = np.einsum("kri,krj->ij", jc, jc) / len(z)
+    m = ridge * np.trace(info) / 21 * np.eye(21)
+    chosen: list[int] = []
+    available = np.ones(len(z), dtype=bool)
+    for _ in range(n):
+        minv = np.linalg.inv(m)
+        gain = np.linalg.slogdet(np.eye(6) + jc @ minv @ np.swapaxes(jc, -1, -2))[1]
+        gain[~available] = -np.inf
+        k = int(np.argmax(gain))
+        chosen.append(k)
+        available[k] = False
+        m = m + jc[k].T @ jc[k]
+    return np.array(chosen)
