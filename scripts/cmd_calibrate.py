@@ -1,0 +1,97 @@
+"""``tetracmm calibrate``: the paper's calibration (§5.3-5.6) and the full calibration of a seeded machine."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .common import Progress, dump_json, load
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("calibrate", help="calibrate a seeded virtual machine: the paper's procedure "
+                       "(§5.3-5.6) and a full-parameter calibration, with their pay-off")
+    p.add_argument("--errors", choices=("actual", "design"), default="actual",
+                   help="Table 1 column the machine's errors are drawn from (default actual)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the machine and all noise (default 0)")
+    p.add_argument("--poses", type=int, default=60, help="master-CMM poses of the full calibration (default 60)")
+    p.add_argument("--repeats", type=int, default=10,
+                   help="sensor readings averaged per calibration pose (default 10)")
+    p.add_argument("--held-out", type=int, default=200, help="held-out evaluation poses (default 200)")
+    p.add_argument("--machines", type=int, default=0, metavar="N",
+                   help="also run the pay-off study over N seeded machines (seeds seed..seed+N-1)")
+    p.add_argument("--out", metavar="FILE", help="write the fully calibrated machine as TOML (loadable by --config)")
+    p.add_argument("--json", action="store_true", help="JSON in SI units")
+    p.set_defaults(run=run)
+
+
+def _check(args):
+    if args.poses < 4:
+        raise ValueError(f"--poses must be >= 4, got {args.poses}")
+    if args.repeats < 1:
+        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+    if args.held_out < 1:
+        raise ValueError(f"--held-out must be >= 1, got {args.held_out}")
+    if args.machines < 0:
+        raise ValueError(f"--machines must be >= 0, got {args.machines}")
+    if args.out and not Path(args.out).parent.exists():
+        raise ValueError(f"--out: directory {str(Path(args.out).parent)!r} does not exist")
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from errors.identification import PARAMETER_NAMES, geometry_vector
+    from sim.calibration import KinematicMachine
+    from sim.calibration_study import calibrate_machine, payoff_study
+
+    _check(args)
+    g = load(args)
+    rng = np.random.default_rng(args.seed)
+    machine = KinematicMachine.draw(g, args.errors, rng)
+    rep = calibrate_machine(machine, poses=args.poses, repeats=args.repeats, held_out=args.held_out, rng=rng)
+    if args.out:
+        Path(args.out).write_text(rep.full.geometry.to_toml())
+    out = rep.to_dict()
+    out["errors"], out["seed"], out["machine"] = args.errors, args.seed, "kinematic stand-in"
+    study = None
+    if args.machines:
+        progress = Progress("calibrate")
+        study = payoff_study(g, table=args.errors, seeds=range(args.seed, args.seed + args.machines),
+                             poses=args.poses, repeats=args.repeats, held_out=min(args.held_out, 100),
+                             progress=progress)
+        progress.close()
+        out["study"] = study.summary()
+    if args.json:
+        dump_json(out)
+        return 0
+    um = 1e6
+    print(f"machine        {g.name}, errors {args.errors!r}, seed {args.seed} (kinematic stand-in)")
+    print(f"full calib.    {len(rep.motors)} poses x {args.repeats} readings, condition number "
+          f"{rep.full.identifiability.condition_number:.1f}, chi2/dof {rep.full.chi2_per_dof:.3f}, "
+          f"fixed: {', '.join(rep.full.identifiability.fixed) or 'none'}")
+    print("parameter    truth-nominal   paper-truth +- sigma   full-truth +- sigma   (um, um/m, urad)")
+    nominal = geometry_vector(g)
+    for k, name in enumerate(PARAMETER_NAMES):
+        t = rep.truth[k]
+        print(f"  {name:<10} {(t - nominal[k]) * um:12.2f}   {(rep.paper.vector[k] - t) * um:10.2f} +- "
+              f"{rep.paper.sigma[k] * um:7.2f}   {(rep.full.vector[k] - t) * um:9.3f} +- {rep.full.sigma[k] * um:6.3f}")
+    print("held-out error |estimate - truth| (systematic: sensor noise off)")
+    print(f"  nominal geometry     RMS {rep.rms_before_m * um:8.3f} um   max {rep.max_before_m * um:8.3f} um")
+    print(f"  paper procedure      RMS {rep.rms_after_paper_m * um:8.3f} um   max {rep.max_after_paper_m * um:8.3f} um")
+    print(f"  full calibration     RMS {rep.rms_after_full_m * um:8.3f} um   max {rep.max_after_full_m * um:8.3f} um"
+          f"   (covariance predicts {rep.predicted_full_m * um:.3f} um)")
+    print(f"  with sensor noise    RMS {rep.rms_after_full_noisy_m * um:8.3f} um   the sensors' random noise alone "
+          f"predicts {rep.rms_noise_floor_m * um:.3f} um (ratio {rep.rms_after_full_noisy_m / rep.rms_noise_floor_m:.3f}); "
+          f"the systematic remainder is {rep.rms_after_full_m * um:.3f} um")
+    if study is not None:
+        s = out["study"]
+        print(f"pay-off over {s['machines']} machines: RMS nominal {s['rms_before_m_median'] * um:.2f} um, paper "
+              f"{s['rms_after_paper_m_median'] * um:.2f} um, full {s['rms_after_full_m_median'] * um:.3f} um (medians); "
+              f"reduction median {s['reduction_full_vs_nominal_median']:.1f}x, min {s['reduction_full_vs_nominal_min']:.1f}x; "
+              f"noisy/floor median {s['noisy_over_floor_median']:.3f}; normalised-error variance "
+              f"{s['normalised_variance']:.3f}, chi2 mean {s['chi2_mean']:.2f} (21 dof)")
+    if args.out:
+        print(f"calibrated machine written to {args.out}")
+    return 0

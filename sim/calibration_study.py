@@ -1,0 +1,171 @@
+"""Does calibration pay off? The paper's procedure and the full calibration on seeded machines.
+
+:func:`calibrate_machine` runs both calibrations on one machine and measures, on held-out
+poses in the design cube, the micro-CMM's error against the truth: systematic (the sensors'
+random noise off) for the nominal, paper-calibrated and fully calibrated geometry, and with
+the noise on for the full calibration, next to what the noise alone predicts through the
+error model (Eq 10) and what the calibrated parameter covariance predicts for the
+systematic remainder. :func:`payoff_study` repeats it over seeds and checks the identified
+minus true parameters against the predicted covariance (normalised errors).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from errors.identification import PARAMETER_NAMES, PARAMETER_SCALE
+from kinematics import Geometry
+
+from .calibration import (KinematicMachine, evaluate, full_calibration, held_out_poses, noise_floor,
+                          paper_procedure, predicted_rms)
+
+__all__ = ["MachineReport", "calibrate_machine", "StudyResult", "payoff_study"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MachineReport:
+    """Both calibrations of one machine and their pay-off (SI; errors are |estimate - truth|).
+
+    ``paper`` (sim.calibration.PaperResult), ``full`` (errors.identification.Calibration),
+    ``truth`` (21,) or None, ``rms_*``/``max_*`` m, ``predicted_full_m`` the systematic RMS the
+    full calibration's covariance predicts, ``rms_noise_floor_m`` the RMS the sensors' noise
+    alone predicts, ``normalised`` (21,) (identified - true)/sigma of the full calibration.
+    """
+
+    paper: object
+    full: object
+    motors: np.ndarray
+    truth: np.ndarray | None
+    rms_before_m: float
+    max_before_m: float
+    rms_after_paper_m: float
+    max_after_paper_m: float
+    rms_after_full_m: float
+    max_after_full_m: float
+    predicted_full_m: float
+    rms_after_full_noisy_m: float
+    rms_noise_floor_m: float
+    normalised: np.ndarray | None
+
+    def to_dict(self) -> dict:
+        """The JSON of ``tetracmm calibrate`` (SI; parameters by name)."""
+        full = self.full
+        named = lambda v: {k: float(x) for k, x in zip(PARAMETER_NAMES, v)}  # noqa: E731
+        ident = full.identifiability
+        noisy, floor = self.rms_after_full_noisy_m, self.rms_noise_floor_m
+        return {
+            "identified": named(full.vector),
+            "truth": None if self.truth is None else named(self.truth),
+            "sigma": named(full.sigma),
+            "paper": {"identified": named(self.paper.vector), "sigma": named(self.paper.sigma)},
+            "condition_number": ident.condition_number,
+            "singular_values": ident.singular_values.tolist(),
+            "fixed": list(ident.fixed),
+            "unidentifiable_combinations": ident.combinations,
+            "chi2_per_dof": full.chi2_per_dof,
+            "poses": len(self.motors),
+            "rms_before_m": self.rms_before_m, "max_before_m": self.max_before_m,
+            "rms_after_paper_m": self.rms_after_paper_m, "max_after_paper_m": self.max_after_paper_m,
+            "rms_after_full_m": self.rms_after_full_m, "max_after_full_m": self.max_after_full_m,
+            "rms_after_full_predicted_m": self.predicted_full_m,
+            "rms_after_full_noisy_m": noisy, "rms_noise_floor_m": floor,
+            "noisy_over_noise_floor": noisy / floor if floor > 0 else None,
+        }
+
+
+def calibrate_machine(machine, *, poses: int = 60, repeats: int = 10, held_out: int = 200,
+                      rng: np.random.Generator | None = None, paper_kwargs=None) -> MachineReport:
+    """Paper procedure and full calibration of ``machine`` (a TruthMachine) and their pay-off."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    g0: Geometry = machine.nominal
+    paper = paper_procedure(machine, rng=rng, **(paper_kwargs or {}))
+    full, motors = full_calibration(machine, poses=poses, repeats=repeats, rng=rng)
+    ho = held_out_poses(g0, held_out, rng)
+    quiet, noisy = machine.run(ho, noise=False), machine.run(ho, noise=True)
+    before, after_paper, after_full = (evaluate(g, quiet) for g in (g0, paper.geometry, full.geometry))
+    floor_cov = noise_floor(full.geometry, noisy, machine.sigma_laser, machine.sigma_encoder)
+    truth = machine.truth_vector() if hasattr(machine, "truth_vector") else None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        normalised = None if truth is None else np.where(full.sigma > 0, (full.vector - truth) / full.sigma, np.nan)
+    return MachineReport(
+        paper=paper, full=full, motors=motors, truth=truth,
+        rms_before_m=before.rms, max_before_m=before.max,
+        rms_after_paper_m=after_paper.rms, max_after_paper_m=after_paper.max,
+        rms_after_full_m=after_full.rms, max_after_full_m=after_full.max,
+        predicted_full_m=predicted_rms(full.geometry, quiet, full.covariance),
+        rms_after_full_noisy_m=evaluate(full.geometry, noisy).rms,
+        rms_noise_floor_m=float(np.sqrt(np.mean(np.trace(floor_cov, axis1=-2, axis2=-1)))),
+        normalised=normalised)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StudyResult:
+    """:func:`payoff_study` over ``seeds``: per-machine arrays (m) and the normalised errors.
+
+    ``normalised`` (machines, 21) (identified - true)/sigma; ``chi2`` (machines,) the
+    Mahalanobis distance of identified - true under the full covariance (chi^2 with 21 dof
+    if the covariance is right).
+    """
+
+    seeds: np.ndarray
+    rms_before_m: np.ndarray
+    rms_after_paper_m: np.ndarray
+    rms_after_full_m: np.ndarray
+    max_after_full_m: np.ndarray
+    predicted_full_m: np.ndarray
+    rms_after_full_noisy_m: np.ndarray
+    rms_noise_floor_m: np.ndarray
+    normalised: np.ndarray
+    chi2: np.ndarray
+
+    def summary(self) -> dict:
+        """Medians, ratios and the normalised-error statistics (JSON-ready)."""
+        med = lambda a: float(np.median(a))  # noqa: E731
+        z = self.normalised
+        return {
+            "machines": int(len(self.seeds)),
+            "rms_before_m_median": med(self.rms_before_m),
+            "rms_after_paper_m_median": med(self.rms_after_paper_m),
+            "rms_after_full_m_median": med(self.rms_after_full_m),
+            "rms_after_full_m_rms": float(np.sqrt(np.mean(self.rms_after_full_m ** 2))),
+            "predicted_full_m_rms": float(np.sqrt(np.mean(self.predicted_full_m ** 2))),
+            "max_after_full_m_max": float(np.max(self.max_after_full_m)),
+            "reduction_full_vs_nominal_median": med(self.rms_before_m / self.rms_after_full_m),
+            "reduction_full_vs_nominal_min": float(np.min(self.rms_before_m / self.rms_after_full_m)),
+            "reduction_of_pooled_rms": float(np.sqrt(np.mean(self.rms_before_m ** 2) / np.mean(self.rms_after_full_m ** 2))),
+            "noisy_over_floor_median": med(self.rms_after_full_noisy_m / self.rms_noise_floor_m),
+            "noisy_over_floor_max": float(np.max(self.rms_after_full_noisy_m / self.rms_noise_floor_m)),
+            "normalised_variance": float(np.nanvar(z)),
+            "normalised_variance_per_parameter": dict(zip(PARAMETER_NAMES, np.nanvar(z, axis=0).tolist())),
+            "chi2_mean": float(np.mean(self.chi2)), "chi2_dof": 21,
+        }
+
+
+def payoff_study(nominal: Geometry, *, table: str = "actual", seeds=range(50), poses: int = 60,
+                 repeats: int = 10, held_out: int = 100,
+                 machine_factory: Callable | None = None, progress: Callable | None = None) -> StudyResult:
+    """:func:`calibrate_machine` on one seeded machine per seed (``machine_factory(nominal, table, rng)``,
+    :meth:`KinematicMachine.draw` by default); ``progress(done, total)`` is called per machine."""
+    make = machine_factory or KinematicMachine.draw
+    seeds = np.array(list(seeds))
+    rows, zs, chi2 = [], [], []
+    for k, seed in enumerate(seeds):
+        rng = np.random.default_rng(int(seed))
+        machine = make(nominal, table, rng)
+        rep = calibrate_machine(machine, poses=poses, repeats=repeats, held_out=held_out, rng=rng)
+        rows.append([rep.rms_before_m, rep.rms_after_paper_m, rep.rms_after_full_m, rep.max_after_full_m,
+                     rep.predicted_full_m, rep.rms_after_full_noisy_m, rep.rms_noise_floor_m])
+        free = rep.full.sigma > 0
+        d = (rep.full.vector - rep.truth)[free] * PARAMETER_SCALE[free]
+        cov = rep.full.covariance[np.ix_(free, free)] * np.outer(PARAMETER_SCALE[free], PARAMETER_SCALE[free])
+        chi2.append(float(d @ np.linalg.solve(cov, d)))
+        zs.append(rep.normalised)
+        if progress:
+            progress(k + 1, len(seeds))
+    r = np.array(rows).T
+    return StudyResult(seeds=seeds, rms_before_m=r[0], rms_after_paper_m=r[1], rms_after_full_m=r[2],
+                       max_after_full_m=r[3], predicted_full_m=r[4], rms_after_full_noisy_m=r[5],
+                       rms_noise_floor_m=r[6], normalised=np.array(zs), chi2=np.array(chi2))

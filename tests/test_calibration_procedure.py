@@ -1,0 +1,99 @@
+"""The paper's procedure (§5.3-5.6), the full calibration and their pay-off on seeded virtual machines.
+
+The machines are the kinematic stand-in (sim.calibration.KinematicMachine) with the actual
+column of Table 1 and the 5 um master CMM.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from errors.identification import PARAMETER_NAMES, geometry_vector
+from kinematics import load_geometry
+from scripts.cli import main
+from sim.calibration import (CalibrationInputError, KinematicMachine, evaluate, full_calibration,
+                             held_out_poses, paper_procedure)
+from sim.calibration_study import payoff_study
+
+NOMINAL = load_geometry()
+
+
+def _machine(seed, **kw):
+    return KinematicMachine.draw(NOMINAL, "actual", np.random.default_rng(seed), **kw)
+
+
+def test_paper_procedure_exact_without_noise():
+    """With every noise source off the paper's steps recover the truth (sphere fits and lines exact)."""
+    m = _machine(1, noise_scale=0.0)
+    m.sigma_cmm = 0.0
+    res = paper_procedure(m)
+    err = np.abs(res.vector - m.truth_vector())
+    assert np.max(err) < 1e-9, dict(zip(PARAMETER_NAMES, err))
+    assert np.allclose(res.ball_o, m.ball_o, atol=0)
+
+
+def test_paper_procedure_noisy_within_uncertainty():
+    zs = []
+    for seed in range(30):
+        m = _machine(100 + seed)
+        res = paper_procedure(m, rng=np.random.default_rng(seed))
+        zs.append((res.vector - m.truth_vector()) / res.sigma)
+        assert res.pivots_fit.shape == (3, 2, 3) and np.all(res.dead_distance_sigma > 0)
+    z = np.array(zs)
+    # 30 x 21 normalised errors: variance 1 if the stated uncertainties are right. Independent
+    # samples would give a standard error of 0.056; the parameters of one machine share
+    # measurements (the offset m_i - p_i, the pivots in d_i), so allow 0.3 (measured: 1.07 over 60).
+    assert abs(np.var(z) - 1) < 0.3, np.var(z, axis=0)
+
+
+def test_paper_procedure_bad_input():
+    with pytest.raises(CalibrationInputError, match=">= 8 sphere"):
+        paper_procedure(_machine(2), sphere_positions=5)
+    with pytest.raises(CalibrationInputError, match="must index"):
+        paper_procedure(_machine(2), sphere_heights=(0, 9))
+    with pytest.raises(CalibrationInputError, match="poses"):
+        full_calibration(_machine(2), poses=3)
+
+
+def test_payoff_over_50_machines():
+    """The issue's figures on 50 seeded machines (actual errors, 5 um master CMM)."""
+    s = payoff_study(NOMINAL, seeds=range(50), poses=60, repeats=10, held_out=100).summary()
+    # systematic error: full calibration at least 10x below the nominal geometry (pooled and median)
+    assert s["reduction_of_pooled_rms"] >= 10, s
+    assert s["reduction_full_vs_nominal_median"] >= 10, s
+    # with noise: within 20 % of what the random errors alone predict
+    assert s["noisy_over_floor_max"] < 1.2, s
+    # the covariance predicts the remaining systematic error (pooled RMS within 15 %)
+    assert abs(s["rms_after_full_m_rms"] / s["predicted_full_m_rms"] - 1) < 0.15, s
+    # identified - true normalised by the covariance: chi^2_21 per machine, mean 21 +- 0.65
+    assert abs(s["chi2_mean"] - 21) < 4 * np.sqrt(42 / 50), s
+    # 1050 normalised errors with unit variance: sd of the sample variance about 0.044
+    assert abs(s["normalised_variance"] - 1) < 4 * np.sqrt(2 / 1050), s
+
+
+def test_calibrated_toml_loads_and_reduces_error(tmp_path):
+    out = tmp_path / "calibrated.toml"
+    assert main(["calibrate", "--seed", "3", "--poses", "40", "--out", str(out)]) == 0
+    g = load_geometry(out)
+    m = _machine(3)  # the same seeded machine as the command's
+    quiet = m.run(held_out_poses(NOMINAL, 100, np.random.default_rng(7)), noise=False)
+    assert evaluate(g, quiet).rms * 10 < evaluate(NOMINAL, quiet).rms
+    assert np.array_equal(geometry_vector(load_geometry(out)), geometry_vector(g))
+
+
+def test_cli_json_keys(capsys):
+    assert main(["calibrate", "--seed", "4", "--poses", "30", "--held-out", "50", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    for key in ("identified", "truth", "sigma", "condition_number", "rms_before_m", "rms_after_paper_m",
+                "rms_after_full_m", "max_after_full_m", "rms_after_full_noisy_m", "rms_noise_floor_m"):
+        assert key in d, key
+    assert set(d["identified"]) == set(PARAMETER_NAMES)
+    assert d["rms_after_full_m"] < d["rms_before_m"]
+
+
+def test_cli_bad_input(capsys):
+    assert main(["calibrate", "--poses", "2"]) == 2
+    assert "--poses must be >= 4" in capsys.readouterr().err
+    assert main(["calibrate", "--out", "/nonexistent/dir/x.toml"]) == 2
+    assert "does not exist" in capsys.readouterr().err
