@@ -1,0 +1,184 @@
+"""The error budget at the measuring points: AM, MC, comparison, significance (``tetracmm budget``).
+
+:func:`error_budget` runs the whole of paper §5.1 and §6 for one Table 1 column and one
+measuring mode at the fixed 30 measuring points (:func:`kinematics.measuring_points`, or
+the first ``points`` of them): the AM (Eq 10) and its 95 % ellipsoid, the MC (fixed 10^4 or
+adaptive GUM S1 §7.9) through the nonlinear model, the S1 §8 validation, where first order
+fails, the variance shares per parameter and per Table 1 source, the tightening ranking,
+and the comparison with the paper's design-value claim (sigma = 70, 60, 50 nm).
+
+Why our design-value sigma differs from the paper's claim: with DESIGN §5's mapping the
+design es = 1 um is an epsilon of the spherical-joint centre on each of x_i, y_i, z_i, so
+each of the nine pivot coordinates has sigma = 333 nm, and a pivot error reaches the tip
+with a gain of order 1 (the rows of d tip / d p). The nine then add in quadrature to some
+420 nm on x and y and 260 nm on z, six times the claim; es alone is 99.99 % of the variance
+(eb, em, ed at 1 nm and eab at 2.4 pm hardly count). The claim is reached only with es of
+about a sixth of the tabulated value (``paper_claim["es_for_paper_sigma_m"]`` gives it per
+axis). The paper does not give its Jacobian values, so which of its choices differs (es read
+as a 3 sigma of the pivot *distance*, a smaller es, or sigma = epsilon/3 applied twice) is
+not decidable from the text; the number is reported, not tuned.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from kinematics import measuring_points
+
+from .analytic import AnalyticResult, analytic_model
+from .model import NominalState
+from .montecarlo import BLOCK, MonteCarloResult, adaptive_monte_carlo, monte_carlo
+from .parameters import PARAMETER_NAMES, PARAMETER_UNITS, InputError, InputModel
+from .significance import AXES, Significance, epsilon_for_sigma, significance, tightening
+from .validation import Comparison, compare
+
+__all__ = ["Budget", "error_budget", "PAPER_DESIGN_SIGMA", "paper_claim"]
+
+#: the paper's §6 claim for the design values: sigma x, y, z (m)
+PAPER_DESIGN_SIGMA = np.array([70e-9, 60e-9, 50e-9])
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Budget:
+    """Everything ``tetracmm budget`` reports (SI units)."""
+
+    values: str
+    mode: str
+    reference: str
+    seed: int | None
+    indices: np.ndarray  # 1-based numbers of the measuring points
+    inputs: InputModel
+    state: NominalState
+    am: AnalyticResult
+    mc: MonteCarloResult
+    comparison: Comparison
+    significance: Significance  # over the points where the AM holds (``am.first_order_ok``)
+    tightening: list
+    paper_claim: dict
+
+    def to_dict(self) -> dict:
+        """JSON-ready (SI): ``points``, ``contributions``, ``mc_trials`` and the rest."""
+        am, mc, cmp_ = self.am, self.mc, self.comparison
+        pts = []
+        for k, idx in enumerate(self.indices):
+            pts.append({
+                "index": int(idx),
+                "tip": self.state.tip[k], "pivots": self.state.pivots[k],
+                "lengths": self.state.lengths[k], "motors": self.state.motors[k],
+                "am_sigma_m": am.sigma[k], "mc_sigma_m": mc.sigma[k],
+                "mc_sigma_se_m": mc.sigma_se[k],
+                "am_volumetric_3sigma_m": float(am.volumetric_3sigma[k]),
+                "mc_volumetric_3sigma_m": float(mc.volumetric_3sigma[k]),
+                "am_ellipsoid_semi_axes_m": am.semi_axes[k],
+                "mc_coverage_factor": float(mc.coverage_factor[k]),
+                "am_ellipsoid_mc_fraction": float(cmp_.coverage[k]),
+                "gum_s1_validated": bool(cmp_.s1_validated[k]),
+                "gum_s1": {"status": str(cmp_.s1_status[k]), "delta_m": cmp_.delta[k],
+                           "d_low_m": cmp_.d_low[k], "d_high_m": cmp_.d_high[k],
+                           "mc_interval_se_m": mc.interval_se[k]},
+                "mc_converged": bool(mc.converged_points[k]),
+                "mc_failed_trials": int(mc.failed[k]),
+                "nonlinearity_rho": float(am.nonlinearity[k]),
+                "first_order_ok": bool(cmp_.first_order_ok[k]),
+                "first_order_failures": list(cmp_.reasons[k]),
+            })
+        sig = self.significance
+        return {
+            "values": self.values, "mode": self.mode, "reference": self.reference,
+            "seed": self.seed, "distribution": self.inputs.distribution,
+            "parameters": [{"name": n, "unit": u, "epsilon": float(e), "sigma": float(s)}
+                           for n, u, e, s in zip(PARAMETER_NAMES, PARAMETER_UNITS,
+                                                 self.inputs.epsilon, self.inputs.sigma)],
+            "points": pts,
+            "contributions": sig.as_dict("source", "volumetric"),
+            "contributions_by_axis": {a: sig.as_dict("source", a) for a in AXES},
+            "parameter_contributions": {a: sig.as_dict("parameter", a) for a in AXES},
+            "ranking": [n for n, _ in sig.ranking()],
+            "tightening": [t.as_dict() for t in self.tightening],
+            "paper_claim": self.paper_claim,
+            "coverage_k": am.k,
+            "coverage_band": cmp_.coverage_band,
+            "mc_trials": int(mc.trials), "mc_blocks": int(mc.blocks),
+            "mc_adaptive": mc.blocks > 1 or not mc.converged, "mc_converged": bool(mc.converged),
+            "first_order_failed_points": [int(i) for i, ok in zip(self.indices, cmp_.first_order_ok)
+                                          if not ok],
+        }
+
+
+def paper_claim(state: NominalState, *, reference="b") -> dict:
+    """Our design-value sigma at the points vs the paper's (70, 60, 50) nm (module docstring).
+
+    For each mode: the mean, min and max sigma over the points where the AM holds, and the
+    es that would make the RMS sigma on each axis equal the claim (the other sources kept).
+    """
+    inputs = InputModel.from_table(state.geometry, "design")
+    out = {"paper_sigma_m": PAPER_DESIGN_SIGMA,
+           "es_design_m": float(state.geometry.error_table("design").es)}
+    for mode in ("encoder", "paper"):
+        am = analytic_model(state, inputs, mode=mode, reference=reference)
+        good = am.first_order_ok
+        if not np.any(good):
+            out[mode] = {"points_used": 0}
+            continue
+        s, jac = am.sigma[good], am.jacobian[good]
+        out[mode] = {
+            "model_sigma_mean_m": s.mean(axis=0), "model_sigma_min_m": s.min(axis=0),
+            "model_sigma_max_m": s.max(axis=0), "ratio_mean": s.mean(axis=0) / PAPER_DESIGN_SIGMA,
+            "es_for_paper_sigma_m": [epsilon_for_sigma(jac, inputs, "es", PAPER_DESIGN_SIGMA[a], axis=a)
+                                     for a in range(3)],
+            "es_share": significance(jac, inputs).as_dict("source", "volumetric")["es"],
+            "points_used": int(good.sum()),
+        }
+    return out
+
+
+def _state_for(geometry, points):
+    all_pts = measuring_points(geometry)
+    if isinstance(points, (int, np.integer)) and not isinstance(points, bool):
+        if not 1 <= points <= len(all_pts):
+            raise InputError(f"points must be between 1 and {len(all_pts)}, got {points}")
+        return NominalState.from_tips(geometry, all_pts[:points]), np.arange(1, points + 1)
+    tips = np.atleast_2d(np.asarray(points, dtype=float))
+    if tips.ndim != 2 or tips.shape[1] != 3:
+        raise InputError(f"points must be a count or an (n, 3) array of tips, got shape {tips.shape}")
+    return NominalState.from_tips(geometry, tips), np.arange(1, len(tips) + 1)
+
+
+def error_budget(geometry, *, values: str = "design", mode: str = "encoder", reference="b",
+                 points=30, trials: int = BLOCK, adaptive: bool = False, seed: int | None = 0,
+                 rng: np.random.Generator | None = None, max_trials: int = 1_000_000,
+                 n_dig: int = 2, progress=None) -> Budget:
+    """The error budget (see the module docstring).
+
+    Parameters
+    ----------
+    geometry : kinematics.Geometry
+    values : "design" | "actual"          Table 1 column
+    mode : "encoder" | "paper"
+    reference : paper-mode stationary motor
+    points : int (first n of the 30 measuring points) or (n, 3) tips in m
+    trials : MC trials of the fixed mode (per adaptive block)
+    adaptive : GUM S1 §7.9 adaptive MC instead of a fixed run
+    seed, rng : the MC's generator is ``rng`` or ``numpy.random.default_rng(seed)``
+    """
+    if values not in ("design", "actual"):
+        raise InputError(f"values must be 'design' or 'actual', got {values!r}")
+    state, idx = _state_for(geometry, points)
+    inputs = InputModel.from_table(geometry, values)
+    am = analytic_model(state, inputs, mode=mode, reference=reference)
+    gen = rng if rng is not None else np.random.default_rng(seed)
+    kw = dict(mode=mode, reference=reference, am_covariance=am.covariance)
+    if adaptive:
+        mc = adaptive_monte_carlo(state, inputs, gen, block=trials, n_dig=n_dig,
+                                  max_trials=max(max_trials, 2 * trials), progress=progress, **kw)
+    else:
+        mc = monte_carlo(state, inputs, gen, trials=trials, n_dig=n_dig, **kw)
+    good = am.first_order_ok  # shares and tightening where the AM holds
+    sig = significance(am.jacobian[good], inputs)
+    tight = tightening(am.jacobian[good], inputs, 0.5) if np.any(good) else []
+    claim = paper_claim(state, reference=reference)
+    return Budget(values=values, mode=mode, reference=str(reference), seed=seed, indices=idx,
+                  inputs=inputs, state=state, am=am, mc=mc, comparison=compare(am, mc, n_dig=n_dig),
+                  significance=sig, tightening=tight, paper_claim=claim)

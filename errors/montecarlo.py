@@ -1,0 +1,257 @@
+"""Monte Carlo propagation (MC) of the input distribution through the *nonlinear* measuring
+model, to GUM Supplement 1 (JCGM 101) and Supplement 2 (JCGM 102).
+
+A trial is one realisation of the 15 inputs (drawn from :class:`~errors.parameters.InputModel`,
+normal or uniform), evaluated at every point of the state: the inputs are re-run through
+:func:`errors.model.measured_tip` (trilateration, and in paper mode Eqs 4-6), never through
+the Jacobian. Trials and points are vectorised together, (M, n) model evaluations per call.
+The same realisation serves all points of a trial (the machine's errors are one set of
+values for the whole artefact); each point's statistics are those of its own M values.
+
+Per point and coordinate: the estimate y (mean), the standard uncertainty u(y) (standard
+deviation) with its standard error, the probabilistically symmetric 95 % coverage interval
+(S1 §7.7), the covariance and the MC coverage hyperellipsoid of S2 §7.7.2: the smallest k_p
+with a fraction p of the trials inside ``(y_r - y)^T U_y^-1 (y_r - y) <= k_p^2``. Trials
+without an answer (paper mode, Eq 5 without a real root) are counted and left out.
+
+``adaptive_monte_carlo`` is the adaptive procedure of S1 §7.9: blocks of M = 10^4 trials;
+after each block h >= 2 the standard deviations of the h block values of y, u(y), y_low and
+y_high (divided by sqrt(h)) are formed, and the run stops when twice each of them is at most
+the numerical tolerance delta of u(y) for n_dig significant digits (S1 §7.9.2:
+``u = c 10^l`` with c an n_dig-digit integer, ``delta = 10^l / 2``), for every coordinate of
+every point whose trials all had an answer. Results use all h M trials for y, u(y) and the
+covariance; the interval ends and k_p are the means of the block values (storing every
+trial of a 10^6-trial run would take 10^6 x 3 x n floats; the block mean is the S1 §7.9.4
+estimate of the same quantity, with the 2 s <= delta accuracy just checked).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy import stats
+
+from .analytic import K95_3D, mahalanobis2
+from .model import NominalState, measured_tip
+from .parameters import InputError, InputModel
+
+__all__ = ["MonteCarloResult", "monte_carlo", "adaptive_monte_carlo", "numerical_tolerance",
+           "BLOCK"]
+
+BLOCK = 10_000
+
+
+def numerical_tolerance(u, n_dig: int = 2) -> np.ndarray:
+    """delta of GUM S1 §7.9.2 for standard uncertainties ``u`` (any shape) and n_dig digits."""
+    if not (isinstance(n_dig, (int, np.integer)) and n_dig >= 1):
+        raise InputError(f"n_dig must be an integer >= 1, got {n_dig!r}")
+    u = np.asarray(u, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ell = np.floor(np.log10(u)) - (n_dig - 1)
+        return np.where(u > 0, 0.5 * 10.0**ell, np.nan)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MonteCarloResult:
+    """MC results at n points (arrays with the points first).
+
+    Attributes
+    ----------
+    trials : int                   trials per point (including those without an answer)
+    failed : (n,) int              trials without an answer
+    mean : (n, 3) m                estimate y
+    sigma : (n, 3) m               standard uncertainty u(y)
+    sigma_se : (n, 3) m            standard error of ``sigma``
+    covariance : (n, 3, 3) m^2
+    low, high : (n, 3) m           95 % probabilistically symmetric coverage interval
+    coverage_factor : (n,)         k_p of the MC hyperellipsoid (S2 §7.7.2)
+    am_coverage : (n,)             fraction of trials inside the AM 95 % ellipsoid (NaN without AM)
+    tolerance : (n, 3) m           delta (n_dig) of u(y)
+    interval_se : (n, 3) m         standard error of the interval ends (block spread, or the
+                                   asymptotic quantile error with a Gaussian density for a fixed run)
+    converged_points : (n,) bool   the adaptive rule holds at this point
+    blocks : int                   blocks of the adaptive procedure (1 for a fixed run)
+    converged : bool               the adaptive stopping rule was met (True for a fixed run)
+    p : float
+    """
+
+    trials: int
+    failed: np.ndarray
+    mean: np.ndarray
+    sigma: np.ndarray
+    sigma_se: np.ndarray
+    covariance: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    coverage_factor: np.ndarray
+    am_coverage: np.ndarray
+    tolerance: np.ndarray
+    interval_se: np.ndarray
+    converged_points: np.ndarray
+    blocks: int = 1
+    converged: bool = True
+    p: float = 0.95
+
+    @property
+    def volumetric_3sigma(self) -> np.ndarray:
+        """3 sqrt(u_x^2 + u_y^2 + u_z^2), (n,) m (Fig 12)."""
+        return 3.0 * np.sqrt(np.sum(self.sigma**2, axis=-1))
+
+
+def _check(state, inputs, rng, trials, p):
+    if not isinstance(state, NominalState):
+        raise InputError(f"state must be a NominalState, got {type(state).__name__}")
+    if not isinstance(inputs, InputModel):
+        raise InputError(f"inputs must be an InputModel, got {type(inputs).__name__}")
+    if not isinstance(rng, np.random.Generator):
+        raise InputError(f"rng must be a numpy.random.Generator (pass one explicitly), "
+                         f"got {type(rng).__name__}")
+    if not (isinstance(trials, (int, np.integer)) and trials >= 2):
+        raise InputError(f"trials must be an integer >= 2, got {trials!r}")
+    if not 0 < p < 1:
+        raise InputError(f"coverage probability must lie in (0, 1), got {p}")
+    return state if state.shape else state[None]
+
+
+def _evaluate(state, inputs, rng, m, mode, reference):
+    """Deviations from the nominal tip, (m, n, 3), and ok (m, n)."""
+    dx = inputs.draw(rng, (m,))[:, None, :]
+    tip, ok = measured_tip(state, dx, mode=mode, reference=reference)
+    return tip - state.tip, ok
+
+
+def _block_stats(dev, ok, p, am_cov):
+    """Statistics of one block: dict of arrays with the points first."""
+    m = dev.shape[0]
+    nan = not np.all(ok)
+    mean_f, q_f = (np.nanmean, np.nanquantile) if nan else (np.mean, np.quantile)
+    n_ok = ok.sum(axis=0)
+    mean = mean_f(dev, axis=0)
+    c = dev - mean
+    if nan:
+        c = np.where(ok[..., None], c, 0.0)
+    cov = np.einsum("mni,mnj->nij", c, c) / np.maximum(n_ok - 1, 1)[:, None, None]
+    var = np.diagonal(cov, axis1=-2, axis2=-1)
+    c2 = c * c
+    m4 = np.sum(c2 * c2, axis=0) / np.maximum(n_ok, 1)[:, None]
+    nk = n_ok[:, None].astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        var_s2 = np.clip((m4 - var**2 * (nk - 3) / (nk - 1)) / nk, 0.0, None)
+        sigma = np.sqrt(var)
+        se = np.sqrt(var_s2) / (2 * sigma)
+        q = q_f(dev, [(1 - p) / 2, (1 + p) / 2], axis=0)
+        d2 = mahalanobis2(c, cov)
+        if nan:
+            d2 = np.where(ok, d2, np.nan)
+        k = np.sqrt(q_f(d2, p, axis=0, method="inverted_cdf"))
+        if am_cov is None:
+            inside = np.full(dev.shape[1], np.nan)
+        else:
+            d2am = mahalanobis2(dev, am_cov)
+            inside = np.sum((d2am <= K95_3D**2) & ok, axis=0) / np.maximum(n_ok, 1)
+    return dict(n_ok=n_ok, failed=m - n_ok, mean=mean, cov=cov, sigma=sigma, se=se, low=q[0],
+                high=q[1], k=k, inside=inside)
+
+
+def monte_carlo(state: NominalState, inputs: InputModel, rng: np.random.Generator, *,
+                trials: int = BLOCK, mode: str = "encoder", reference="b", am_covariance=None,
+                p: float = 0.95, n_dig: int = 2) -> MonteCarloResult:
+    """Fixed-size MC (the paper's 10,000 iterations) at the n points of ``state``.
+
+    Parameters
+    ----------
+    state : NominalState, batch shape (n,) (or a single point)
+    inputs : InputModel
+    rng : numpy.random.Generator        passed explicitly: same seed, same numbers
+    trials : int
+    mode, reference                     measuring model
+    am_covariance : (n, 3, 3), optional  the AM's covariance: enables ``am_coverage``
+    p : coverage probability
+    n_dig : significant digits of u(y) for the numerical tolerance
+    """
+    st = _check(state, inputs, rng, trials, p)
+    dev, ok = _evaluate(st, inputs, rng, int(trials), mode, reference)
+    b = _block_stats(dev, ok, p, am_covariance)
+    q = (1 - p) / 2
+    n_ok = np.maximum(b["n_ok"], 1)[:, None]
+    qse = b["sigma"] * math.sqrt(q * (1 - q)) / (stats.norm.pdf(stats.norm.ppf(q)) * np.sqrt(n_ok))
+    return MonteCarloResult(
+        trials=int(trials), failed=b["failed"], mean=st.tip + b["mean"], sigma=b["sigma"],
+        sigma_se=b["se"], covariance=b["cov"], low=st.tip + b["low"], high=st.tip + b["high"],
+        coverage_factor=b["k"], am_coverage=b["inside"],
+        tolerance=numerical_tolerance(b["sigma"], n_dig), interval_se=qse,
+        converged_points=np.ones(len(st), bool), p=p)
+
+
+def adaptive_monte_carlo(state: NominalState, inputs: InputModel, rng: np.random.Generator, *,
+                         block: int = BLOCK, n_dig: int = 2, max_trials: int = 1_000_000,
+                         mode: str = "encoder", reference="b", am_covariance=None,
+                         p: float = 0.95, progress=None) -> MonteCarloResult:
+    """The adaptive MC of GUM S1 §7.9 (see the module docstring).
+
+    Stops when the rule is met for every coordinate of every point whose trials all had an
+    answer, or after ``max_trials`` trials (``converged`` False). ``progress(done, total)``
+    is called after each block.
+    """
+    st = _check(state, inputs, rng, block, p)
+    if not (isinstance(max_trials, (int, np.integer)) and max_trials >= 2 * block):
+        raise InputError(f"max_trials must be an integer >= 2 blocks ({2 * block}), got {max_trials!r}")
+    keys = ("mean", "sigma", "low", "high")
+    hist = {k: [] for k in keys + ("k", "se")}
+    n_tot = np.zeros(len(st), dtype=np.int64)
+    s1 = np.zeros((len(st), 3))
+    s2 = np.zeros((len(st), 3, 3))
+    inside = np.zeros(len(st))
+    failed = np.zeros(len(st), dtype=np.int64)
+    h = 0
+    converged = False
+    point_ok = np.zeros(len(st), bool)
+    max_blocks = int(max_trials) // int(block)
+    while h < max_blocks:
+        dev, ok = _evaluate(st, inputs, rng, int(block), mode, reference)
+        b = _block_stats(dev, ok, p, am_covariance)
+        h += 1
+        for k in keys:
+            hist[k].append(b[k])
+        hist["k"].append(b["k"])
+        n_tot += b["n_ok"]
+        failed += b["failed"]
+        nb = b["n_ok"][:, None]
+        mb = np.nan_to_num(b["mean"])
+        s1 += nb * mb  # pooled sums of the deviations and their outer products
+        s2 += np.nan_to_num((nb[..., None] - 1) * b["cov"]) + nb[..., None] * mb[:, :, None] * mb[:, None, :]
+        inside += np.nan_to_num(b["inside"]) * b["n_ok"]
+        if progress is not None:
+            progress(h, max_blocks)
+        if h < 2:
+            continue
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = s1 / n_tot[:, None]
+            var = (np.diagonal(s2, axis1=-2, axis2=-1) - n_tot[:, None] * mean**2) / (n_tot[:, None] - 1)
+            delta = numerical_tolerance(np.sqrt(np.clip(var, 0, None)), n_dig)
+            clean = failed == 0
+            spread = [np.std(np.stack(hist[k]), axis=0, ddof=1) / math.sqrt(h) for k in keys]
+            point_ok = np.all([np.all(2 * s <= delta, axis=-1) for s in spread], axis=0)
+            rule = np.all(point_ok[clean])
+        if rule:
+            converged = True
+            break
+    if progress is not None:
+        progress(max_blocks, max_blocks)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = s1 / n_tot[:, None]
+        cov = (s2 - n_tot[:, None, None] * mean[:, :, None] * mean[:, None, :]) / (n_tot - 1)[:, None, None]
+        sigma = np.sqrt(np.clip(np.diagonal(cov, axis1=-2, axis2=-1), 0, None))
+        se = np.std(np.stack(hist["sigma"]), axis=0, ddof=1) / math.sqrt(h)
+        ise = np.maximum(np.std(np.stack(hist["low"]), axis=0, ddof=1),
+                         np.std(np.stack(hist["high"]), axis=0, ddof=1)) / math.sqrt(h)
+        am_cov = np.nan if am_covariance is None else inside / n_tot
+    return MonteCarloResult(
+        trials=h * int(block), failed=failed, mean=st.tip + mean, sigma=sigma, sigma_se=se,
+        covariance=cov, low=st.tip + np.mean(hist["low"], axis=0),
+        high=st.tip + np.mean(hist["high"], axis=0), coverage_factor=np.mean(hist["k"], axis=0),
+        am_coverage=np.broadcast_to(am_cov, (len(st),)).astype(float),
+        tolerance=numerical_tolerance(sigma, n_dig), interval_se=ise, converged_points=point_ok,
+        blocks=h, converged=converged, p=p)
