@@ -1,0 +1,183 @@
+"""Dynamic runs: a trajectory driven through the position actuators, step by step.
+
+The machine starts from the quasi-static projection at the first command (velocities zero),
+then ``mj_step`` runs with ``ctrl`` = the commanded motor slide positions. At every step the
+state's connect-constraint violation (the residual), sensors and body poses are recorded.
+With the Euler and implicit integrators, ``mj_step`` computes positions, sensors and
+``efc_pos`` at the state it starts from, so after the step they describe step k exactly;
+with RK4 a ``mj_forward`` is called before each step instead.
+
+Settings are the model's (``ModelSettings``: integrator, timestep, solref/solimp, servo
+gains; the defaults are documented there). Any MuJoCo warning (``data.warning``: unstable
+simulation, bad qacc, too many constraints, ...) stops the run with
+:class:`~sim.errors.SimulationWarning`; warnings are checked every ``check_every`` steps and
+at the end. Laser noise (the ``ed`` random part) is added to each step's readings; the
+other random parts are per-measurement draws of quasi-static runs only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from kinematics import Geometry, lengths_from_lasers, measure
+
+from .errors import SimError, SimulationWarning
+from .machine import VirtualMachine
+from .trajectories import Trajectory
+
+__all__ = ["DynamicRun", "run_trajectory", "WARNING_NAMES"]
+
+def _warning_names():
+    import mujoco
+
+    members = mujoco.mjtWarning.__members__
+    return tuple(k for k, v in sorted(members.items(), key=lambda kv: int(kv[1])) if k != "mjNWARNING")
+
+
+WARNING_NAMES = _warning_names()
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DynamicRun:
+    """A finished dynamic run (SI; one row per step).
+
+    Attributes
+    ----------
+    trajectory : Trajectory
+    times : (n,) s
+    motors : (n, 3) m          commanded motor coordinates
+    encoders, lasers : (n, 3) m
+    tip_true : (n, 3) m        site ``tip``
+    residual : (n,) m          largest connect violation of each step's state
+    body_names : tuple of str
+    body_pos : (n, nbody, 3) m, body_quat : (n, nbody, 4) (w, x, y, z), world frame
+    wall_seconds : s           time spent stepping and recording
+    settings : dict            integrator, timestep, solref, solimp, servo gains
+    """
+
+    trajectory: Trajectory
+    times: np.ndarray
+    motors: np.ndarray
+    encoders: np.ndarray
+    lasers: np.ndarray
+    tip_true: np.ndarray
+    residual: np.ndarray
+    body_names: tuple
+    body_pos: np.ndarray
+    body_quat: np.ndarray
+    wall_seconds: float
+    settings: dict
+
+    @property
+    def steps(self) -> int:
+        return len(self.times)
+
+    @property
+    def sim_seconds(self) -> float:
+        return float(self.steps * self.settings["timestep"])
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second."""
+        return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else float("inf")
+
+    def estimate(self, geometry: Geometry, mode: str = "encoder") -> np.ndarray:
+        """The micro-CMM's estimate of the tip at every step (n, 3) m (``kinematics.measure``)."""
+        return measure(geometry, self.encoders, lengths_from_lasers(geometry, self.lasers), mode=mode).tip
+
+    def estimation_error(self, geometry: Geometry, mode: str = "encoder") -> np.ndarray:
+        """|estimate - tip_true| at every step (n,) m."""
+        return np.linalg.norm(self.estimate(geometry, mode) - self.tip_true, axis=-1)
+
+
+def _settings_dict(model) -> dict:
+    import mujoco
+
+    eq = [i for i in range(model.neq) if model.eq_type[i] == mujoco.mjtEq.mjEQ_CONNECT]
+    a = model.actuator("motor_a")
+    return {
+        "integrator": mujoco.mjtIntegrator(model.opt.integrator).name.removeprefix("mjINT_"),
+        "timestep": float(model.opt.timestep),
+        "eq_solref": model.eq_solref[eq[0]].tolist() if eq else None,
+        "eq_solimp": model.eq_solimp[eq[0]].tolist() if eq else None,
+        "motor_kp": float(a.gainprm[0]),
+        "motor_kv": float(-a.biasprm[2]),
+        "gravity": model.opt.gravity.tolist(),
+    }
+
+
+def _check_warnings(d, seen, step, time_s):
+    for i, name in enumerate(WARNING_NAMES):
+        w = d.warning[i]
+        if w.number > seen[i]:
+            raise SimulationWarning(name, step, time_s, f"info {w.lastinfo}")
+
+
+def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = True,
+                   check_every: int = 50, progress=None) -> DynamicRun:
+    """Drive ``trajectory`` through ``vm``'s actuators and record every step.
+
+    Parameters
+    ----------
+    vm : VirtualMachine  (its model's timestep must equal ``trajectory.dt``)
+    noise : bool         add the lasers' noise (seeded, ``vm.rng``) to the readings
+    check_every : int    steps between checks of MuJoCo's warning counters
+    progress : callable(done, total), optional
+    """
+    import mujoco
+
+    m, d = vm.model, vm.data
+    if abs(m.opt.timestep - trajectory.dt) > 1e-15:
+        raise ValueError(f"trajectory dt {trajectory.dt} s differs from the model timestep {m.opt.timestep} s")
+    n = len(trajectory.times)
+    vm.reset()
+    vm.measure(trajectory.motors[0], random=False, approach=1)  # consistent, at rest
+    d.qvel[:] = 0.0
+    d.qacc_warmstart[:] = 0.0
+    d.time = 0.0
+    seen = [d.warning[i].number for i in range(len(WARNING_NAMES))]
+    ctrl = vm.slide_positions(trajectory.motors)
+    nb = m.nbody - 1
+    enc, las, tip = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    eq_rows = 3 * int(sum(m.eq_type == mujoco.mjtEq.mjEQ_CONNECT))
+    res = np.empty((n, eq_rows // 3))
+    bpos, bquat = np.empty((n, nb, 3)), np.empty((n, nb, 4))
+    sd, sl, st = vm._enc, vm._las, vm._tip_sensor
+    rk4 = m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    t0 = time.perf_counter()
+    every = max(1, n // 100)
+    for k in range(n):
+        d.ctrl[:] = ctrl[k]
+        if rk4:  # RK4 leaves its last stage in data: evaluate step k first
+            mujoco.mj_forward(m, d)
+        else:  # mj_step evaluates step k, then integrates: read after it
+            mujoco.mj_step(m, d)
+        s = d.sensordata
+        enc[k], las[k], tip[k] = s[sd], s[sl], s[st:st + 3]
+        res[k] = np.linalg.norm(d.efc_pos[:eq_rows].reshape(-1, 3), axis=-1)
+        bpos[k], bquat[k] = d.xpos[1:], d.xquat[1:]
+        if rk4:
+            mujoco.mj_step(m, d)
+        if k % check_every == 0:
+            _check_warnings(d, seen, k, d.time)
+        if progress is not None and k % every == 0:
+            progress(k, n)
+    _check_warnings(d, seen, n, d.time)
+    wall = time.perf_counter() - t0
+    if progress is not None:
+        progress(n, n)
+    if np.any(las < 0):
+        k = int(np.flatnonzero(np.any(las < 0, axis=1))[0])
+        raise SimError(f"a laser beam missed its reflector at step {k} (reading {las[k].tolist()})")
+    if noise:
+        sigma = np.array([m.sensor_noise[m.sensor(f"laser_{l}").id] for l in "abc"])
+        if np.any(sigma > 0):
+            las = las + vm.rng.normal(size=las.shape) * sigma
+    names = tuple(m.body(i).name for i in range(1, m.nbody))
+    return DynamicRun(trajectory=trajectory, times=trajectory.times.copy(), motors=trajectory.motors,
+                      encoders=vm.encoders_from_slides(enc), lasers=las, tip_true=tip,
+                      residual=res.max(axis=1) if res.size else np.zeros(n), body_names=names,
+                      body_pos=bpos, body_quat=bquat, wall_seconds=wall, settings=_settings_dict(m))

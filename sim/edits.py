@@ -1,0 +1,244 @@
+"""Error sources of Table 1 as edits of the physical model, one function per source.
+
+Each function edits named elements of either a :class:`mujoco.MjSpec` (before compiling: the
+systematic part of a perturbation) or a compiled :class:`mujoco.MjModel` (at run time: one
+draw of the random part), and adds its values to what is there, so edits compose. An
+unknown element name raises :class:`UnknownElement`. Each returns the names it touched as
+``("kind", "name")`` pairs.
+
+Frames: ``runner_i``'s +z is leg i's axis (apex -> pivot); its x, y are perpendicular to the
+leg. The laser origin's beam points along the runner's -z, down the leg's bore.
+
+========================  ===================================  ==============================
+source (Table 1)          function                             elements edited
+========================  ===================================  ==============================
+es  spherical joint       :func:`spherical_joint`              site ``pivot_i``
+eb  runner parallelism    :func:`runner_parallelism`           site ``runner_pivot_i``
+em  motor backlash        :func:`motor_backlash` (spec only)   body ``carriage_i`` (+ joint ``backlash_i``)
+ed  laser noise and bias  :func:`laser`                        site ``laser_origin_i``, sensor ``laser_i``
+ecos  cosine error        :func:`laser_cosine`                 site ``laser_origin_i``
+eab  Abbé error           :func:`abbe`                         site ``laser_origin_i``, geom ``reflector_i``
+etheta  leg angles        :func:`leg_angle`                    body ``leg_i``
+ep  probe                 :func:`probe`                        site ``tip``
+motor path (§5.4)         :func:`motor_path`                   body ``carriage_i``, joint ``motor_i``
+========================  ===================================  ==============================
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kinematics import LEGS
+
+from .errors import UnknownElement
+
+__all__ = ["spherical_joint", "runner_parallelism", "motor_backlash", "laser", "laser_cosine",
+           "abbe", "leg_angle", "probe", "motor_path", "EDITS", "element", "small_rotation",
+           "BACKLASH_SOLREF", "BACKLASH_SOLIMP"]
+
+# stiff limits of a backlash gap (notes: softer limits let the gap overshoot by 2x)
+BACKLASH_SOLREF = (0.001, 1.0)
+BACKLASH_SOLIMP = (0.99, 0.999, 1e-5, 0.5, 2.0)
+
+
+def element(target, kind: str, name: str):
+    """The element ``name`` of ``kind`` (site, body, geom, joint, sensor) of a spec or model."""
+    import mujoco
+
+    if kind not in ("site", "body", "geom", "joint", "sensor"):
+        raise ValueError(f"unknown element kind {kind!r}")
+    if isinstance(target, mujoco.MjSpec):
+        el = getattr(target, kind)(name)
+        if el is None:
+            raise UnknownElement(kind, name)
+        return el
+    try:
+        return getattr(target, kind)(name)
+    except KeyError:
+        raise UnknownElement(kind, name) from None
+
+
+def _leg(leg) -> str:
+    if leg not in LEGS:
+        raise ValueError(f"leg must be one of {LEGS}, got {leg!r}")
+    return leg
+
+
+def _vec(x, n, what):
+    a = np.asarray(x, dtype=float)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} must be {n} finite numbers, got {x!r}")
+    return a
+
+
+def small_rotation(rx: float, ry: float, rz: float = 0.0) -> np.ndarray:
+    """Quaternion (w, x, y, z) of the rotation vector (rx, ry, rz) rad."""
+    v = np.array([rx, ry, rz], dtype=float)
+    a = np.linalg.norm(v)
+    if a == 0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    return np.concatenate([[np.cos(a / 2)], np.sin(a / 2) * v / a])
+
+
+def _qmul(a, b):
+    import mujoco
+
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
+    return out / np.linalg.norm(out)
+
+
+def _add_pos(el, delta):
+    el.pos = np.asarray(el.pos, dtype=float) + delta
+
+
+def _rotate_local(el, q):
+    el.quat = _qmul(el.quat, q)
+
+
+def spherical_joint(target, leg, offset):
+    """es: the spherical joint's centre ``pivot_i`` offset by ``offset`` (3,) m (world axes)."""
+    leg = _leg(leg)
+    _add_pos(element(target, "site", f"pivot_{leg}"), _vec(offset, 3, "offset"))
+    return (("site", f"pivot_{leg}"),)
+
+
+def runner_parallelism(target, leg, offset):
+    """eb: the runner's bore (the leg axis) misses the pivot by ``offset`` (2,) m.
+
+    The runner's pivot point moves by (offset, 0) in the runner's frame, perpendicular to the leg.
+    """
+    leg = _leg(leg)
+    d = _vec(offset, 2, "offset")
+    _add_pos(element(target, "site", f"runner_pivot_{leg}"), np.array([d[0], d[1], 0.0]))
+    return (("site", f"runner_pivot_{leg}"),)
+
+
+def motor_backlash(spec, leg, gap):
+    """em: a lost-motion gap ``gap`` m between motor ``motor_i`` and carriage ``carriage_i``.
+
+    Adds slide joint ``backlash_i`` (range +-gap/2, stiff limit, along the motor axis) to body
+    ``carriage_i``: the encoder reads the motor, the pivot moves with the carriage. Spec only
+    (a joint cannot be added to a compiled model). Quasi-static runs hold the gap at
+    -gap/2 after an upward approach and +gap/2 after a downward one; dynamic runs let the
+    carriage move in the gap (under gravity it rests on the lower stop).
+    """
+    import mujoco
+
+    leg = _leg(leg)
+    g = float(gap)
+    if not (np.isfinite(g) and g >= 0):
+        raise ValueError(f"gap must be a finite number >= 0, got {gap!r}")
+    if not isinstance(spec, mujoco.MjSpec):
+        raise TypeError("motor_backlash edits an MjSpec (it adds a joint)")
+    body = element(spec, "body", f"carriage_{leg}")
+    motor = element(spec, "joint", f"motor_{leg}")
+    if spec.joint(f"backlash_{leg}") is not None:
+        j = spec.joint(f"backlash_{leg}")
+        half = float(j.range[1]) + g / 2
+    else:
+        half = g / 2
+        j = body.add_joint(name=f"backlash_{leg}", type=mujoco.mjtJoint.mjJNT_SLIDE,
+                           axis=np.asarray(motor.axis, float))
+    j.range = [-half, half]
+    j.limited = mujoco.mjtLimited.mjLIMITED_TRUE if half > 0 else mujoco.mjtLimited.mjLIMITED_FALSE
+    j.solref_limit = list(BACKLASH_SOLREF)
+    j.solimp_limit = list(BACKLASH_SOLIMP)
+    return (("body", f"carriage_{leg}"), ("joint", f"backlash_{leg}"))
+
+
+def laser(target, leg, bias=0.0, noise=0.0):
+    """ed: laser ``laser_i`` reads ``bias`` m long (its origin moved back along the beam)
+    and has random noise of standard deviation ``noise`` m (the sensor's ``noise``
+    attribute; MuJoCo adds none, :class:`~sim.machine.VirtualMachine` draws it, seeded)."""
+    leg = _leg(leg)
+    b, n = float(bias), float(noise)
+    if not (np.isfinite(b) and np.isfinite(n) and n >= 0):
+        raise ValueError(f"bias must be finite and noise >= 0, got {bias!r}, {noise!r}")
+    site = element(target, "site", f"laser_origin_{leg}")
+    touched = [("site", f"laser_origin_{leg}")]
+    if b != 0.0:
+        _add_pos(site, np.array([0.0, 0.0, b]))  # runner +z = away from the tip = longer beam
+    if n != 0.0:
+        sensor = element(target, "sensor", f"laser_{leg}")
+        sensor.noise = float(np.sqrt(float(np.ravel(sensor.noise)[0]) ** 2 + n * n))
+        touched.append(("sensor", f"laser_{leg}"))
+    return tuple(touched)
+
+
+def laser_cosine(target, leg, tilt):
+    """ecos: the beam of ``laser_i`` tilted by ``tilt`` (2,) rad about the runner's x and y.
+
+    The reading becomes ``r / cos(phi)``: cosine error ``r (1/cos(phi) - 1)``.
+    """
+    leg = _leg(leg)
+    t = _vec(tilt, 2, "tilt")
+    _rotate_local(element(target, "site", f"laser_origin_{leg}"), small_rotation(t[0], t[1]))
+    return (("site", f"laser_origin_{leg}"),)
+
+
+def abbe(target, leg, offset, angle):
+    """eab: the beam of ``laser_i`` offset by ``offset`` m along the runner's x, and the
+    reflector ``reflector_i`` tilted by ``angle`` rad about the leg's y.
+
+    The offset beam meets the tilted face ``offset * tan(angle)`` nearer the laser: the
+    reading is that much short (offset times angle, §5.7).
+    """
+    leg = _leg(leg)
+    o, a = float(offset), float(angle)
+    if not (np.isfinite(o) and np.isfinite(a)):
+        raise ValueError(f"offset and angle must be finite, got {offset!r}, {angle!r}")
+    _add_pos(element(target, "site", f"laser_origin_{leg}"), np.array([o, 0.0, 0.0]))
+    _rotate_local(element(target, "geom", f"reflector_{leg}"), small_rotation(0.0, a))
+    return (("site", f"laser_origin_{leg}"), ("geom", f"reflector_{leg}"))
+
+
+def leg_angle(target, leg, rotation):
+    """etheta: leg i of the frame rotated about the apex by ``rotation`` (2,) rad about its
+    own x and y (body ``leg_i``): the angles between the legs (beta, Eq 6) change."""
+    leg = _leg(leg)
+    r = _vec(rotation, 2, "rotation")
+    _rotate_local(element(target, "body", f"leg_{leg}"), small_rotation(r[0], r[1]))
+    return (("body", f"leg_{leg}"),)
+
+
+def probe(target, offset):
+    """ep: the probe ball centre (site ``tip``) offset from the apex by ``offset`` (3,) m,
+    frame coordinates."""
+    _add_pos(element(target, "site", "tip"), _vec(offset, 3, "offset"))
+    return (("site", "tip"),)
+
+
+def motor_path(target, leg, position=(0.0, 0.0, 0.0), tilt=(0.0, 0.0)):
+    """§5.4 motor path: carriage ``carriage_i`` (the path's home point) moved by ``position``
+    (3,) m and motor axis ``motor_i`` tilted by ``tilt`` (2,) rad about world x and y."""
+    leg = _leg(leg)
+    p = _vec(position, 3, "position")
+    t = _vec(tilt, 2, "tilt")
+    touched = []
+    if np.any(p != 0):
+        _add_pos(element(target, "body", f"carriage_{leg}"), p)
+        touched.append(("body", f"carriage_{leg}"))
+    joint = element(target, "joint", f"motor_{leg}")
+    if np.any(t != 0):
+        import mujoco
+
+        axis = np.zeros(3)
+        mujoco.mju_rotVecQuat(axis, np.asarray(joint.axis, float), small_rotation(t[0], t[1]))
+        joint.axis = axis / np.linalg.norm(axis)
+        touched.append(("joint", f"motor_{leg}"))
+    return tuple(touched)
+
+
+# source name -> (function, per leg?)
+EDITS = {
+    "es": (spherical_joint, True),
+    "eb": (runner_parallelism, True),
+    "em": (motor_backlash, True),
+    "ed": (laser, True),
+    "ecos": (laser_cosine, True),
+    "eab": (abbe, True),
+    "etheta": (leg_angle, True),
+    "ep": (probe, False),
+    "motor_path": (motor_path, True),
+}

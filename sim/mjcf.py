@@ -1,0 +1,347 @@
+"""The MJCF of the micro-CMM, generated from the :class:`kinematics.Geometry`.
+
+``models/tetracmm/tetracmm.xml`` (the machine), ``scene.xml`` (machine + floor, light,
+reference balls) and ``assets/*.stl`` (trimesh meshes) are written by
+:func:`write_model` from ``models/machine.toml``; a test fails if the committed files differ
+from what this module writes. Regenerate with ``python -m sim.mjcf``.
+
+Kinematic tree (the loops are closed by ``connect`` equalities, the notes' well-conditioned
+layout, 12 DOF - 9 constraint rows = the 3 motors)::
+
+    world
+    ├── carriage_i    slide joint motor_i along the motor path; site pivot_i (spherical-joint centre)
+    └── frame         free joint; site tip (probe ball centre = apex); body coordinates of
+        │             kinematics (origin at the apex, +z up)
+        └── leg_i     fixed to the frame, +z along leg i (apex -> pivot); tube and reflector
+            └── runner_i   slide joint slide_i along the leg; sites runner_pivot_i, laser_origin_i
+
+    equality connect spherical_i: runner_pivot_i == pivot_i (the spherical joint)
+    sensor rangefinder laser_i from laser_origin_i down the leg's bore to reflector_i
+
+The laser origin sits ``LASER_SETBACK`` below the pivot on the runner and the reflector's
+face ``d_i - LASER_SETBACK`` above the apex on the leg, so the rangefinder reads
+``r_i = l_i - d_i`` (§5.6, ``l_i = d_i + r_i``). Every orientation is written as an explicit
+quaternion, every number as the shortest text that reads back as the same double, so the compiled model reproduces
+the geometry to rounding. The dimensions of the parts that the paper leaves open are the
+module constants below (visual only, except the laser set-back).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from kinematics import LEGS, Geometry, home_pose, load_geometry
+
+__all__ = ["ModelSettings", "MODEL_DIR", "MACHINE_XML", "SCENE_XML", "LASER_SETBACK",
+           "machine_xml", "scene_xml", "meshes", "generated_files", "write_model",
+           "rotation_to_quat", "quat_z_to"]
+
+MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "tetracmm"
+MACHINE_XML = MODEL_DIR / "tetracmm.xml"
+SCENE_XML = MODEL_DIR / "scene.xml"
+
+LASER_SETBACK = 0.040      # m, laser origin below the pivot on the runner (along the leg)
+TUBE_BORE = 0.006          # m, inner radius of a leg tube (the beam runs inside it)
+TUBE_OUTER = 0.009         # m
+TUBE_START = 0.015         # m, tube starts this far above the apex
+TUBE_EXTRA = 0.050         # m, tube extends this far past l_max
+REFLECTOR_RADIUS = 0.0055  # m
+REFLECTOR_HALF = 0.001     # m, half thickness; the face towards the laser is the reflecting one
+RUNNER_OUTER, RUNNER_HALF = 0.022, 0.020
+CARRIAGE_SIZE = (0.030, 0.060, 0.050)  # m, radial, tangential, vertical extent of the bracket
+CARRIAGE_OFFSET = 0.045   # m, bracket centre radially outward of the pivot
+RAIL_SIZE = (0.020, 0.040)  # m, radial, tangential
+RAIL_OFFSET = 0.075       # m
+RAIL_MARGIN = 0.060       # m beyond the motor stroke
+BASE_WIDTH, BASE_THICK = 0.060, 0.020
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelSettings:
+    """Physics settings written into the MJCF (the documented defaults of the simulator).
+
+    Attributes
+    ----------
+    timestep : s
+    integrator : ``"Euler"`` (default), ``"implicitfast"``, ``"implicit"``, ``"RK4"``.
+        Measured on the 80 mm line at 10 mm/s (``tests/test_sim_dynamic.py``): Euler keeps
+        the loops' violation at ~1.2e-8 m; implicitfast, which applies the servo's damping
+        after the constraint solve, lets it reach ~7e-7 m (and 7e-6 m in the first steps).
+    eq_solref, eq_solimp :
+        solref (timeconst s, dampratio) and solimp of the three ``connect`` loops: stiff,
+        with dmin = dmax = 0.9999 (MuJoCo clamps dmax there); dmin 0.99 left ~1e-6 m.
+    motor_kp : N/m, motor_kv : N s/m
+        Position servo of each motor: about critically damped (2 sqrt(kp m) ~ 940 N s/m),
+        kv dt / m ~ 0.9 keeps the explicit Euler step stable. The sag under gravity is
+        ~m g / kp (tens of um): dynamic runs are not the quasi-static truth.
+    armature : kg, reflected inertia of each motor's drive (on the motor slide).
+    frame_mass, runner_mass, carriage_mass : kg
+    gravity : m/s^2 (z component)
+    """
+
+    timestep: float = 0.001
+    integrator: str = "Euler"
+    eq_solref: tuple = (0.002, 1.0)
+    eq_solimp: tuple = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+    motor_kp: float = 2.0e5
+    motor_kv: float = 1.0e3
+    armature: float = 0.5
+    frame_mass: float = 1.2
+    runner_mass: float = 0.15
+    carriage_mass: float = 0.6
+    gravity: float = -9.81
+
+
+def _f(x) -> str:
+    v = float(x)
+    if v == 0.0:
+        return "0"
+    text = repr(v)  # the shortest text that reads back as the same double
+    return text[:-2] if text.endswith(".0") else text
+
+
+def _v(a) -> str:
+    return " ".join(_f(x) for x in np.ravel(a))
+
+
+def rotation_to_quat(r) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a rotation matrix (3, 3), w >= 0."""
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, dtype=float).ravel())
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0 else -q
+
+
+def quat_z_to(u) -> np.ndarray:
+    """Smallest rotation (w, x, y, z) taking +z onto the unit vector ``u`` (3,)."""
+    u = np.asarray(u, dtype=float) / np.linalg.norm(u)
+    axis = np.cross([0.0, 0.0, 1.0], u)
+    s, c = np.linalg.norm(axis), u[2]
+    if s < 1e-15:
+        return np.array([1.0, 0, 0, 0]) if c > 0 else np.array([0.0, 1.0, 0, 0])
+    half = 0.5 * math.atan2(s, c)
+    return np.concatenate([[math.cos(half)], math.sin(half) * axis / s])
+
+
+def _radial(g: Geometry, i: int) -> np.ndarray:
+    p = g.pivot_home[i, :2]
+    return np.array([p[0], p[1], 0.0]) / np.linalg.norm(p)
+
+
+def _frame_pose(g: Geometry):
+    pose = home_pose(g)
+    return pose.tip, rotation_to_quat(pose.rotation), pose.lengths
+
+
+def meshes(g: Geometry) -> dict:
+    """The machine's meshes as ``trimesh.Trimesh`` in their part frames, by asset name."""
+    import trimesh
+
+    lmax = float(g.leg_length_limits[1])
+    tube_len = lmax + TUBE_EXTRA - TUBE_START
+    leg = trimesh.creation.annulus(r_min=TUBE_BORE, r_max=TUBE_OUTER, height=tube_len, sections=24)
+    leg.apply_translation([0, 0, TUBE_START + tube_len / 2])
+    runner = trimesh.creation.annulus(r_min=TUBE_OUTER + 0.001, r_max=RUNNER_OUTER,
+                                      height=2 * RUNNER_HALF, sections=24)
+    carriage = trimesh.creation.box(CARRIAGE_SIZE)
+    lo, hi = g.motor_stroke
+    rail_len = hi - lo + 2 * RAIL_MARGIN
+    rail = trimesh.creation.box((RAIL_SIZE[0], RAIL_SIZE[1], rail_len))
+    radius = float(np.mean(np.linalg.norm(g.pivot_home[:, :2], axis=1)))
+    r_in = radius + RAIL_OFFSET - BASE_WIDTH / 2
+    base = trimesh.creation.annulus(r_min=r_in, r_max=r_in + BASE_WIDTH, height=BASE_THICK,
+                                    sections=48)
+    return {"leg": leg, "runner": runner, "carriage": carriage, "rail": rail, "base": base}
+
+
+def _base_z(g: Geometry) -> float:
+    lo, _ = g.motor_stroke
+    return float(np.min(g.pivot_home[:, 2]) + lo - RAIL_MARGIN - BASE_THICK / 2)
+
+
+def machine_xml(g: Geometry, settings: ModelSettings = ModelSettings()) -> str:
+    """The MJCF text of the machine (``tetracmm.xml``)."""
+    s = settings
+    tip, fquat, lengths = _frame_pose(g)
+    lo, hi = g.motor_stroke
+    out = [
+        f'<!-- tetracmm: {g.name}. Generated by sim/mjcf.py from models/machine.toml; do not edit. -->',
+        '<mujoco model="tetracmm">',
+        '  <compiler angle="radian" meshdir="assets" autolimits="true" inertiafromgeom="false"/>',
+        f'  <option timestep="{_f(s.timestep)}" integrator="{s.integrator}" gravity="0 0 {_f(s.gravity)}"/>',
+        '',
+        '  <default>',
+        '    <default class="tetracmm">',
+        '      <geom contype="0" conaffinity="0" group="2" material="metal"/>',
+        '      <site group="4" size="0.002"/>',
+        f'      <equality solref="{_v(s.eq_solref)}" solimp="{_v(s.eq_solimp)}"/>',
+        '      <default class="motor">',
+        f'        <joint type="slide" armature="{_f(s.armature)}" damping="0"/>',
+        f'        <position kp="{_f(s.motor_kp)}" kv="{_f(s.motor_kv)}" ctrlrange="{_f(lo)} {_f(hi)}"/>',
+        '      </default>',
+        '      <default class="runner">',
+        '        <joint type="slide" axis="0 0 1" damping="0"/>',
+        '        <geom material="runner"/>',
+        '      </default>',
+        '      <default class="laser">',
+        '        <site group="3" size="0.001" rgba="1 0 0 1"/>',
+        '      </default>',
+        '      <default class="reflector">',
+        f'        <geom type="cylinder" size="{_f(REFLECTOR_RADIUS)} {_f(REFLECTOR_HALF)}" material="reflector"/>',
+        '      </default>',
+        '    </default>',
+        '  </default>',
+        '',
+        '  <asset>',
+        '    <material name="metal" rgba="0.62 0.64 0.68 1"/>',
+        '    <material name="frame" rgba="0.85 0.55 0.20 1"/>',
+        '    <material name="runner" rgba="0.20 0.35 0.65 1"/>',
+        '    <material name="reflector" rgba="0.9 0.9 0.2 1"/>',
+        '    <material name="ball" rgba="0.95 0.95 0.95 1"/>',
+    ]
+    for name in ("base", "rail", "carriage", "runner", "leg"):
+        out.append(f'    <mesh name="{name}" file="{name}.stl"/>')
+    out += ['  </asset>', '', '  <worldbody>']
+    zb = _base_z(g)
+    out.append(f'    <geom name="base" class="tetracmm" type="mesh" mesh="base" pos="0 0 {_f(zb)}"/>')
+    for i, leg in enumerate(LEGS):
+        rad = _radial(g, i)
+        yaw = math.atan2(rad[1], rad[0])
+        zq = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+        rail_c = g.pivot_home[i] + RAIL_OFFSET * rad + [0, 0, (lo + hi) / 2]
+        out.append(f'    <geom name="rail_{leg}" class="tetracmm" type="mesh" mesh="rail" '
+                   f'pos="{_v(rail_c)}" quat="{_v(zq)}"/>')
+    for i, leg in enumerate(LEGS):
+        rad = _radial(g, i)
+        yaw = math.atan2(rad[1], rad[0])
+        zq = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+        axis = g.motor_direction[i] / np.linalg.norm(g.motor_direction[i])
+        out += [
+            f'    <body name="carriage_{leg}" childclass="tetracmm" pos="{_v(g.pivot_home[i])}">',
+            f'      <inertial pos="{_v(CARRIAGE_OFFSET * rad)}" mass="{_f(s.carriage_mass)}" '
+            f'diaginertia="1e-3 1e-3 1e-3"/>',
+            f'      <joint name="motor_{leg}" class="motor" axis="{_v(axis)}"/>',
+            f'      <geom name="carriage_{leg}" type="mesh" mesh="carriage" pos="{_v(CARRIAGE_OFFSET * rad)}" '
+            f'quat="{_v(zq)}"/>',
+            f'      <geom name="housing_{leg}" type="sphere" size="0.014"/>',
+            f'      <geom name="ball_m_{leg}" type="sphere" size="0.005" material="ball" '
+            f'pos="{_v((CARRIAGE_OFFSET + CARRIAGE_SIZE[0] / 2 + 0.005) * rad)}"/>',
+            f'      <site name="pivot_{leg}" pos="0 0 0"/>',
+            '    </body>',
+        ]
+    out += [
+        f'    <body name="frame" childclass="tetracmm" pos="{_v(tip)}" quat="{_v(fquat)}">',
+        '      <freejoint name="frame"/>',
+        f'      <inertial pos="0 0 0.2" mass="{_f(s.frame_mass)}" diaginertia="0.03 0.03 0.02"/>',
+        '      <geom name="hub" type="sphere" size="0.012" material="frame"/>',
+        '      <geom name="probe" type="sphere" size="0.0015" material="ball"/>',
+        '      <site name="tip" pos="0 0 0" size="0.003" group="3" rgba="0 1 0 1"/>',
+    ]
+    for i, leg in enumerate(LEGS):
+        q = quat_z_to(g.leg_directions[i])
+        t0 = float(g.dead_distance[i]) - LASER_SETBACK
+        if not 0 < t0 < float(g.leg_length_limits[0]) - LASER_SETBACK:
+            raise ValueError(f"dead distance {g.dead_distance[i]} m of leg {leg} leaves no room for "
+                             f"the laser (set-back {LASER_SETBACK} m, l_min {g.leg_length_limits[0]} m)")
+        out += [
+            f'      <body name="leg_{leg}" quat="{_v(q)}">',
+            f'        <geom name="leg_{leg}" type="mesh" mesh="leg" material="frame"/>',
+            f'        <geom name="reflector_{leg}" class="reflector" pos="0 0 {_f(t0 - REFLECTOR_HALF)}"/>',
+            f'        <body name="runner_{leg}" pos="0 0 {_f(lengths[i])}">',
+            f'          <inertial pos="0 0 0" mass="{_f(s.runner_mass)}" diaginertia="1e-4 1e-4 1e-4"/>',
+            f'          <joint name="slide_{leg}" class="runner"/>',
+            f'          <geom name="runner_{leg}" class="runner" type="mesh" mesh="runner"/>',
+            f'          <site name="runner_pivot_{leg}" pos="0 0 0"/>',
+            f'          <site name="laser_origin_{leg}" class="laser" pos="0 0 {_f(-LASER_SETBACK)}" quat="0 1 0 0"/>',
+            '        </body>',
+            '      </body>',
+        ]
+    out += ['    </body>', '  </worldbody>', '', '  <equality>']
+    for leg in LEGS:
+        out.append(f'    <connect name="spherical_{leg}" class="tetracmm" site1="runner_pivot_{leg}" '
+                   f'site2="pivot_{leg}"/>')
+    out += ['  </equality>', '', '  <actuator>']
+    for leg in LEGS:
+        out.append(f'    <position name="motor_{leg}" class="motor" joint="motor_{leg}"/>')
+    out += ['  </actuator>', '', '  <sensor>']
+    for leg in LEGS:
+        out.append(f'    <jointpos name="encoder_{leg}" joint="motor_{leg}"/>')
+    for leg in LEGS:
+        out.append(f'    <rangefinder name="laser_{leg}" site="laser_origin_{leg}"/>')
+    out.append('    <framepos name="tip" objtype="site" objname="tip"/>')
+    out += ['  </sensor>', '', '  <keyframe>',
+            '    <!-- qpos is the reference configuration qpos0: every body is written at home -->',
+            '    <key name="home" ctrl="0 0 0"/>', '  </keyframe>', '</mujoco>', '']
+    return "\n".join(out)
+
+
+def scene_xml(g: Geometry) -> str:
+    """The MJCF text of the scene (``scene.xml``): the machine, a floor, a light, reference balls.
+
+    Reference balls (static, for the master CMM): ``ref_O`` midway between base points a and
+    b on the base (the paper's ball O, §5.3) and ``ref_1..3`` on the base under the motors.
+    """
+    zb = _base_z(g) + BASE_THICK / 2 + 0.010
+    floor = _base_z(g) - BASE_THICK / 2 - 0.15
+    radius = float(np.mean(np.linalg.norm(g.pivot_home[:, :2], axis=1))) + RAIL_OFFSET
+    mid_ab = 0.5 * (_radial(g, 0) + _radial(g, 1))
+    balls = [("ref_O", radius * mid_ab / np.linalg.norm(mid_ab))]
+    balls += [(f"ref_{k + 1}", radius * _radial(g, k)) for k in range(3)]
+    out = [
+        '<!-- tetracmm scene. Generated by sim/mjcf.py; do not edit. -->',
+        '<mujoco model="tetracmm scene">',
+        '  <include file="tetracmm.xml"/>',
+        '  <statistic center="0 0 -0.2" extent="0.9"/>',
+        '  <visual>',
+        '    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>',
+        '    <global azimuth="120" elevation="-20"/>',
+        '  </visual>',
+        '  <asset>',
+        '    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="3072"/>',
+        '    <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" '
+        'rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>',
+        '    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>',
+        '  </asset>',
+        '  <worldbody>',
+        '    <light name="top" pos="0 0 1.5" directional="true"/>',
+        f'    <geom name="floor" size="0 0 0.05" pos="0 0 {_f(floor)}" type="plane" material="groundplane" '
+        'contype="0" conaffinity="0"/>',
+    ]
+    for name, p in balls:
+        out.append(f'    <geom name="{name}" type="sphere" size="0.005" pos="{_v([p[0], p[1], zb])}" '
+                   'material="ball" contype="0" conaffinity="0"/>')
+    out += ['  </worldbody>', '</mujoco>', '']
+    return "\n".join(out)
+
+
+def generated_files(g: Geometry | None = None, settings: ModelSettings = ModelSettings()) -> dict:
+    """Every generated file as ``{path relative to models/tetracmm: bytes}``."""
+    g = load_geometry() if g is None else g
+    files = {"tetracmm.xml": machine_xml(g, settings).encode(), "scene.xml": scene_xml(g).encode()}
+    for name, mesh in meshes(g).items():
+        files[f"assets/{name}.stl"] = mesh.export(file_type="stl")
+    return files
+
+
+def write_model(directory: str | Path = MODEL_DIR, g: Geometry | None = None,
+                settings: ModelSettings = ModelSettings()) -> list[Path]:
+    """Write the generated model into ``directory``; returns the paths written."""
+    d = Path(directory)
+    written = []
+    for rel, data in generated_files(g, settings).items():
+        p = d / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(data)
+        written.append(p)
+    return written
+
+
+if __name__ == "__main__":
+    for path in write_model():
+        print(path)
