@@ -38,7 +38,7 @@ def bench_trilateration(g, repeat: int, n: int = 1_000_000):
     return [("trilaterate (closed form, Eqs 7-9)", n, fast, plain, "plain numpy")]
 
 
-SECTIONS = [bench_trilateration]
+SECTIONS = [bench_trilateration, *__import__("scripts.bench_errors", fromlist=["SECTIONS"]).SECTIONS]
 
 
 def register(sub) -> None:

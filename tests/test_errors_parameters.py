@@ -1,0 +1,108 @@
+"""errors.parameters: the 15 parameters, Table 1 mapping, sigma = eps/3, sampling."""
+
+import math
+
+import numpy as np
+import pytest
+
+from errors import PARAMETER_NAMES, ErrorVector, InputError, InputModel
+
+
+def test_names_in_eq11_order():
+    assert PARAMETER_NAMES == ("x_a", "x_b", "x_c", "y_a", "y_b", "y_c", "z_a", "z_b", "z_c",
+                               "l_a", "l_b", "l_c", "ecos", "eab", "etheta")
+
+
+def test_error_vector_round_trip():
+    v = np.arange(15.0)
+    e = ErrorVector.from_vector(v)
+    assert e.z_b == 7.0 and e.etheta == 14.0
+    np.testing.assert_array_equal(e.as_vector(), v)
+    batch = np.arange(45.0).reshape(3, 15)
+    np.testing.assert_array_equal(ErrorVector.from_vector(batch).as_vector(), batch)
+    with pytest.raises(InputError, match=r"shape \(\.\.\., 15\)"):
+        ErrorVector.from_vector(np.zeros(14))
+
+
+def test_design_mapping(geometry):
+    m = InputModel.from_table(geometry, "design")
+    e = m.as_errors()
+    assert e.x_a == pytest.approx(math.hypot(1e-6, 1e-9), rel=1e-15)
+    assert e.z_c == pytest.approx(math.hypot(1e-6, 1e-9), rel=1e-15)
+    assert e.l_b == pytest.approx(1e-9)
+    assert e.ecos == 0.0 and e.etheta == 0.0
+    assert e.eab == pytest.approx(10e-6 * math.tan(0.05 / 3600 * math.pi / 180))
+    np.testing.assert_allclose(m.sigma, m.epsilon / 3.0, rtol=1e-15)  # Eq (13)
+    np.testing.assert_allclose(np.diag(m.covariance), (m.epsilon / 3) ** 2, rtol=1e-14)
+
+
+def test_actual_mapping(geometry):
+    e = InputModel.from_table(geometry, "actual").as_errors()
+    assert e.y_b == pytest.approx(math.hypot(1.5e-6, 40e-6))
+    assert e.z_a == pytest.approx(math.hypot(1.5e-6, 1e-6))
+    assert e.l_a == pytest.approx(50e-6)
+    assert e.eab == pytest.approx(48.5e-9, rel=1e-2)  # §5.7: 0.2 mm x tan(50") = 48 nm
+    assert e.etheta == pytest.approx(70e-6 / 0.425, rel=1e-9)  # 1.647e-4 rad
+
+
+def test_source_fractions_sum_to_one(geometry):
+    m = InputModel.from_table(geometry, "actual")
+    f = m.source_fractions()
+    active = m.epsilon > 0
+    np.testing.assert_allclose(f.sum(axis=0)[active], 1.0, rtol=1e-12)
+    assert np.all(f.sum(axis=0)[~active] == 0)
+
+
+def test_uniform_sigma(geometry):
+    m = InputModel.from_table(geometry, "design")
+    u = InputModel(epsilon=m.epsilon, distribution="uniform")
+    np.testing.assert_allclose(u.sigma, m.epsilon / math.sqrt(3), rtol=1e-15)
+
+
+def test_scaled_halves_one_source(geometry):
+    m = InputModel.from_table(geometry, "actual")
+    h = m.scaled("eb", 0.5)
+    assert h.as_errors().x_a == pytest.approx(math.hypot(1.5e-6, 20e-6))
+    assert h.as_errors().z_a == pytest.approx(m.as_errors().z_a)
+    with pytest.raises(InputError, match="unknown source 'nope'"):
+        m.scaled("nope", 0.5)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(epsilon=-np.ones(15)), "epsilon must be 15 finite values >= 0"),
+    (dict(epsilon=np.ones(14)), "epsilon must be 15"),
+    (dict(epsilon=np.ones(15), distribution="cauchy"), "distribution must be one of"),
+    (dict(epsilon=np.ones(15), correlation=2 * np.eye(15)), "unit diagonal"),
+    (dict(epsilon=np.ones(15), correlation=np.eye(15) + 0.9 * (1 - np.eye(15)), distribution="uniform"),
+     "normal distribution only"),
+])
+def test_bad_input_raises(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        InputModel(**kwargs)
+    assert issubclass(InputError, ValueError)
+
+
+def test_draw_seeded_and_distributed(geometry):
+    m = InputModel.from_table(geometry, "actual")
+    a = m.draw(np.random.default_rng(5), (20000,))
+    b = m.draw(np.random.default_rng(5), (20000,))
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (20000, 15)
+    assert np.all(a[:, m.epsilon == 0] == 0)
+    act = m.epsilon > 0
+    # sample sigma within 4 standard errors (1/sqrt(2n) relative) of sigma
+    np.testing.assert_allclose(a[:, act].std(axis=0), m.sigma[act], rtol=4 / math.sqrt(2 * 20000))
+    with pytest.raises(InputError, match="numpy.random.Generator"):
+        m.draw(np.random.RandomState(0), 3)
+
+
+def test_correlated_draw_matches_covariance(geometry):
+    base = InputModel.from_table(geometry, "actual")
+    r = np.eye(15)
+    r[0, 1] = r[1, 0] = 0.8
+    m = InputModel(epsilon=base.epsilon, correlation=r, source_epsilon=base.source_epsilon)
+    a = m.draw(np.random.default_rng(1), (40000,))
+    c = np.corrcoef(a[:, 0], a[:, 1])[0, 1]
+    assert c == pytest.approx(0.8, abs=4 * (1 - 0.64) / math.sqrt(40000))
+    full = InputModel.from_covariance(m.covariance)
+    np.testing.assert_allclose(full.covariance, m.covariance, rtol=1e-12, atol=1e-30)
