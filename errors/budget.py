@@ -7,16 +7,17 @@ adaptive GUM S1 §7.9) through the nonlinear model, the S1 §8 validation, where
 fails, the variance shares per parameter and per Table 1 source, the tightening ranking,
 and the comparison with the paper's design-value claim (sigma = 70, 60, 50 nm).
 
-Why our design-value sigma differs from the paper's claim: with DESIGN §5's mapping the
-design es = 1 um is an epsilon of the spherical-joint centre on each of x_i, y_i, z_i, so
-each of the nine pivot coordinates has sigma = 333 nm, and a pivot error reaches the tip
-with a gain of order 1 (the rows of d tip / d p). The nine then add in quadrature to some
-420 nm on x and y and 260 nm on z, six times the claim; es alone is 99.99 % of the variance
-(eb, em, ed at 1 nm and eab at 2.4 pm hardly count). The claim is reached only with es of
-about a sixth of the tabulated value (``paper_claim["es_for_paper_sigma_m"]`` gives it per
-axis). The paper does not give its Jacobian values, so which of its choices differs (es read
-as a 3 sigma of the pivot *distance*, a smaller es, or sigma = epsilon/3 applied twice) is
-not decidable from the text; the number is reported, not tuned.
+Why our design-value sigma differs from the paper's claim (measured with this module at the
+30 points, encoder mode): with DESIGN §5's mapping the design es = 1 um is an epsilon of the
+spherical-joint centre on each of x_i, y_i, z_i, so each of the nine pivot coordinates has
+sigma = 333 nm, and a pivot error reaches the tip with a gain of order 1 (the rows of
+d tip / d p). The nine add in quadrature to sigma = (420, 420, 257) nm, 6.0, 7.0 and 5.1
+times the claim; es is 99.9998 % of the variance (eb, em, ed at 1 nm and eab at 2.4 pm
+hardly count). The claim is reached only with es = 167, 143, 194 nm on x, y, z, a sixth of
+the tabulated 1 um (``paper_claim[mode]["es_for_paper_sigma_m"]``). The paper mode is worse,
+not better (its gain multiplies the same inputs: micrometres). The paper gives neither its
+Jacobian values nor its points, so which of its choices differs is not decidable from the
+text; the number is reported, not tuned.
 """
 
 from __future__ import annotations

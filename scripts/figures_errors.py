@@ -75,7 +75,7 @@ def am_vs_mc_figure(budget, path):
     axr.set_ylim(min(0.95, lo - 0.01), max(1.05, hi + 0.01))
     ax.set(ylabel=f"σ ({unit})", title=f"Fig 13: AM versus MC — {budget.values} values, {budget.mode} "
            f"mode" + (" (shaded: first order fails, not plotted)" if np.any(~ok) else ""))
-    ax.legend(ncol=3, fontsize=8, loc="upper right")
+    ax.legend(ncol=6, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.02), frameon=False)
     axr.set(xlabel="measuring point", ylabel="MC σ / AM σ")
     axr.set_xticks(x)
     axr.legend(fontsize=8, loc="lower right")
