@@ -14,6 +14,9 @@ def register(sub) -> None:
                        "(§5.3-5.6) and a full-parameter calibration, with their pay-off")
     p.add_argument("--errors", choices=("actual", "design"), default="actual",
                    help="Table 1 column the machine's errors are drawn from (default actual)")
+    p.add_argument("--machine", choices=("mujoco", "kinematic"), default="mujoco",
+                   help="the machine calibrated: the MuJoCo virtual machine (sim.machine) or the kinematic "
+                        "stand-in (a perturbed Geometry with Gaussian sensors); default mujoco")
     p.add_argument("--seed", type=int, default=0, help="seed of the machine and all noise (default 0)")
     p.add_argument("--poses", type=int, default=60, help="master-CMM poses of the full calibration (default 60)")
     p.add_argument("--repeats", type=int, default=10,
@@ -43,31 +46,38 @@ def run(args) -> int:
     import numpy as np
 
     from errors.identification import PARAMETER_NAMES, geometry_vector
-    from sim.calibration import KinematicMachine
+    from sim.calibration import KinematicMachine, SimMachine
     from sim.calibration_study import calibrate_machine, payoff_study
 
     _check(args)
     g = load(args)
     rng = np.random.default_rng(args.seed)
-    machine = KinematicMachine.draw(g, args.errors, rng)
+    factory = SimMachine.draw if args.machine == "mujoco" else KinematicMachine.draw
+    machine = factory(g, args.errors, rng)
     rep = calibrate_machine(machine, poses=args.poses, repeats=args.repeats, held_out=args.held_out, rng=rng)
     if args.out:
         Path(args.out).write_text(rep.full.geometry.to_toml())
     out = rep.to_dict()
-    out["errors"], out["seed"], out["machine"] = args.errors, args.seed, "kinematic stand-in"
+    label = "MuJoCo virtual machine" if args.machine == "mujoco" else "kinematic stand-in"
+    out["errors"], out["seed"], out["machine"] = args.errors, args.seed, label
+    if hasattr(machine, "model_error_m"):
+        out["model_error_m"] = machine.model_error_m
     study = None
     if args.machines:
         progress = Progress("calibrate")
         study = payoff_study(g, table=args.errors, seeds=range(args.seed, args.seed + args.machines),
                              poses=args.poses, repeats=args.repeats, held_out=min(args.held_out, 100),
-                             progress=progress)
+                             machine_factory=factory, progress=progress)
         progress.close()
         out["study"] = study.summary()
     if args.json:
         dump_json(out)
         return 0
     um = 1e6
-    print(f"machine        {g.name}, errors {args.errors!r}, seed {args.seed} (kinematic stand-in)")
+    print(f"machine        {g.name}, errors {args.errors!r}, seed {args.seed} ({label})")
+    if hasattr(machine, "model_error_m"):
+        print(f"truth          the best 21-parameter description of the machine (noise-free fit; "
+              f"residual {machine.model_error_m * 1e6:.3f} um RMS: effects outside the model)")
     print(f"full calib.    {len(rep.motors)} poses x {args.repeats} readings, condition number "
           f"{rep.full.identifiability.condition_number:.1f}, chi2/dof {rep.full.chi2_per_dof:.3f}, "
           f"fixed: {', '.join(rep.full.identifiability.fixed) or 'none'}")

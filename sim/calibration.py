@@ -38,7 +38,7 @@ from kinematics import Geometry, forward, measure, trilateration_jacobians
 from kinematics.exceptions import TetracmmError
 from kinematics.mechanism import limit_violations, singular_margin
 
-__all__ = ["CalibrationInputError", "Readings", "TruthMachine", "KinematicMachine", "PaperResult",
+__all__ = ["CalibrationInputError", "Readings", "TruthMachine", "KinematicMachine", "SimMachine", "PaperResult",
            "paper_procedure", "full_calibration", "evaluate", "Evaluation", "pose_pool",
            "held_out_poses", "noise_floor", "BALL_O_HEIGHT", "BRACKET_OFFSET", "RUNNER_OFFSET"]
 
@@ -146,6 +146,73 @@ class KinematicMachine:
     def cmm(self, points) -> np.ndarray:
         p = np.asarray(points, dtype=float)
         return p + self.rng.normal(0, self.sigma_cmm, p.shape)
+
+
+class SimMachine:
+    """The MuJoCo virtual machine (:class:`sim.machine.VirtualMachine`) behind the TruthMachine interface.
+
+    The sensors and the true tip and pivots come from the quasi-static runs of the perturbed
+    model (``random=noise`` draws the perturbation's random parts); the master CMM (``cmm``,
+    ``sigma_cmm`` = accuracy/3 per coordinate) and the reference balls m_i, s_i (the rigid
+    offsets of this module, s_i turned with the frame's rotation as seen from the true tip
+    and pivots) are added here. ``sigma_laser`` and ``sigma_encoder`` are the random parts the
+    perturbation records for ed and em (rms over the legs).
+    """
+
+    def __init__(self, nominal: Geometry, perturbation, *, seed: int = 0, rng: np.random.Generator | None = None):
+        from .machine import VirtualMachine
+
+        self.nominal, self.perturbation = nominal, perturbation
+        self.vm = VirtualMachine(nominal, perturbation, seed=seed)
+        self.rng = np.random.default_rng(seed + 1) if rng is None else rng
+        self.sigma_cmm = nominal.master_cmm_accuracy / 3
+
+        def rms(source, key):
+            v = [float(np.ravel(i.random[key])[0]) for i in perturbation.injections if i.source == source]
+            return float(np.sqrt(np.mean(np.square(v)))) if v else 0.0
+
+        self.sigma_laser, self.sigma_encoder = rms("ed", "bias"), rms("em", "gap")
+        g = nominal
+        mid = 0.5 * (g.pivot_home[0] + g.pivot_home[1])
+        self.ball_o = np.array([mid[0], mid[1], g.pivot_home[:, 2].mean() - BALL_O_HEIGHT])
+        radial = g.pivot_home[:, :2] / np.linalg.norm(g.pivot_home[:, :2], axis=1, keepdims=True)
+        self._bracket = np.column_stack([BRACKET_OFFSET[0] * radial, np.full(3, BRACKET_OFFSET[1])])
+        self._body = g.leg_directions
+        self._truth = None
+
+    @classmethod
+    def draw(cls, nominal: Geometry, table: str, rng: np.random.Generator, **kw):
+        """A machine with :meth:`sim.perturb.Perturbation.draw` of ``table`` (seed from ``rng``)."""
+        from .perturb import Perturbation
+
+        seed = int(rng.integers(2 ** 31))
+        return cls(nominal, Perturbation.draw(nominal, table, seed=seed, **kw), seed=seed, rng=rng)
+
+    def run(self, motors, *, noise: bool = True) -> Readings:
+        q = self.vm.measure(np.atleast_2d(motors), random=noise)
+        legs = q.pivots_true - q.tip_true[:, None, :]
+        axes = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
+        rot = np.swapaxes(axes, -1, -2) @ np.linalg.inv(self._body.T)  # frame rotation (body -> world)
+        u, _, vt = np.linalg.svd(rot)
+        rot = u @ vt
+        balls_s = q.pivots_true + np.einsum("nij,j->ni", rot, RUNNER_OFFSET)[:, None, :]
+        return Readings(tip=q.tip_true, encoders=q.encoders, lasers=q.lasers,
+                        balls_m=q.pivots_true + self._bracket, balls_s=balls_s, leg_axes=axes)
+
+    def cmm(self, points) -> np.ndarray:
+        p = np.asarray(points, dtype=float)
+        return p + self.rng.normal(0, self.sigma_cmm, p.shape)
+
+    def truth_vector(self, poses: int = 300) -> np.ndarray:
+        """The 21 parameters that best describe this machine: a noise-free calibration on ``poses``
+        configurations (the perturbation's effects outside the 21-parameter model, e.g. the
+        runner bores' offsets, are left in its residual, :attr:`model_error_m`)."""
+        if self._truth is None:
+            z = pose_pool(self.nominal, poses, np.random.default_rng(12345))
+            r = self.run(z, noise=False)
+            cal = calibrate(self.nominal, CalibrationData(r.encoders, r.lasers, r.tip, 1e-6, 1e-6))
+            self._truth, self.model_error_m = cal.vector, cal.residual_rms_tip
+        return self._truth
 
 
 # ---- poses ---------------------------------------------------------------------------------

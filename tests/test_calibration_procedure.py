@@ -74,7 +74,7 @@ def test_payoff_over_50_machines():
 
 def test_calibrated_toml_loads_and_reduces_error(tmp_path):
     out = tmp_path / "calibrated.toml"
-    assert main(["calibrate", "--seed", "3", "--poses", "40", "--out", str(out)]) == 0
+    assert main(["calibrate", "--machine", "kinematic", "--seed", "3", "--poses", "40", "--out", str(out)]) == 0
     g = load_geometry(out)
     m = _machine(3)  # the same seeded machine as the command's
     quiet = m.run(held_out_poses(NOMINAL, 100, np.random.default_rng(7)), noise=False)
@@ -83,7 +83,7 @@ def test_calibrated_toml_loads_and_reduces_error(tmp_path):
 
 
 def test_cli_json_keys(capsys):
-    assert main(["calibrate", "--seed", "4", "--poses", "30", "--held-out", "50", "--json"]) == 0
+    assert main(["calibrate", "--machine", "kinematic", "--seed", "4", "--poses", "30", "--held-out", "50", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     for key in ("identified", "truth", "sigma", "condition_number", "rms_before_m", "rms_after_paper_m",
                 "rms_after_full_m", "max_after_full_m", "rms_after_full_noisy_m", "rms_noise_floor_m"):
@@ -97,3 +97,16 @@ def test_cli_bad_input(capsys):
     assert "--poses must be >= 4" in capsys.readouterr().err
     assert main(["calibrate", "--out", "/nonexistent/dir/x.toml"]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_mujoco_virtual_machine(tmp_path, capsys):
+    """The MuJoCo virtual machine (sim.machine) behind the same interface: both calibrations run,
+    the full one pays off, the noisy remainder is the noise, and the TOML it writes loads."""
+    out = tmp_path / "mujoco.toml"
+    assert main(["calibrate", "--machine", "mujoco", "--seed", "1", "--held-out", "100", "--out", str(out),
+                 "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["machine"] == "MuJoCo virtual machine" and d["model_error_m"] < 2e-6
+    assert d["rms_after_full_m"] * 5 < d["rms_before_m"]
+    assert abs(d["rms_after_full_noisy_m"] / d["rms_noise_floor_m"] - 1) < 0.2
+    assert load_geometry(out).name.endswith("(calibrated: full, 60 poses)")
