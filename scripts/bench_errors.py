@@ -8,20 +8,11 @@ scaled linearly (it is linear in the samples by construction; the name says so).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from .common import best_time
+
 __all__ = ["bench_monte_carlo", "bench_analytic_map", "SECTIONS"]
-
-
-def _best(fn, repeat):
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def bench_monte_carlo(g, repeat: int, trials: int = 10_000, fraction: int = 100):
@@ -50,8 +41,8 @@ def bench_monte_carlo(g, repeat: int, trials: int = 10_000, fraction: int = 100)
                 out.append(trilaterate_plain(p, l))
         np.std(np.array(out), axis=0)
 
-    t_fast = _best(fast, repeat)
-    t_loop = _best(loop, max(1, min(repeat, 2))) * fraction
+    t_fast = best_time(fast, repeat)
+    t_loop = best_time(loop, max(1, min(repeat, 2))) * fraction
     return [(f"MC {trials} trials x {len(state)} points (encoder)", n, t_fast, t_loop,
              f"per-sample loop (1/{fraction}, scaled)")]
 
@@ -82,10 +73,10 @@ def bench_analytic_map(g, repeat: int, n: int = 100_000, fraction: int = 200):
             3.0 * np.sqrt(np.trace(cov))
             np.linalg.eigh(cov)
 
-    t_loop = _best(loop, max(1, min(repeat, 2))) * fraction
-    return [(f"AM map at {len(z)} points", len(z), _best(fast, repeat), t_loop,
+    t_loop = best_time(loop, max(1, min(repeat, 2))) * fraction
+    return [(f"AM map at {len(z)} points", len(z), best_time(fast, repeat), t_loop,
              f"per-point loop (1/{fraction}, scaled)"),
-            (f"AM map incl. forward kinematics", len(z), _best(with_state, repeat), t_loop,
+            (f"AM map incl. forward kinematics", len(z), best_time(with_state, repeat), t_loop,
              f"per-point loop (1/{fraction}, scaled)")]
 
 

@@ -7,23 +7,12 @@ Each section is a function in :data:`SECTIONS` returning rows
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from .common import dump_json
+from . import bench_errors
+from .common import best_time, dump_json
 
 __all__ = ["register", "SECTIONS", "best_time"]
-
-
-def best_time(fn, repeat: int) -> float:
-    """Best wall time of ``repeat`` calls of ``fn()`` (seconds)."""
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def bench_trilateration(g, repeat: int, n: int = 1_000_000):
@@ -38,7 +27,7 @@ def bench_trilateration(g, repeat: int, n: int = 1_000_000):
     return [("trilaterate (closed form, Eqs 7-9)", n, fast, plain, "plain numpy")]
 
 
-SECTIONS = [bench_trilateration, *__import__("scripts.bench_errors", fromlist=["SECTIONS"]).SECTIONS]
+SECTIONS = [bench_trilateration, *bench_errors.SECTIONS]
 
 
 def register(sub) -> None:

@@ -5,10 +5,21 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 
 import numpy as np
 
-__all__ = ["load", "dump_json", "mm", "Progress", "finite_float"]
+__all__ = ["load", "dump_json", "mm", "Progress", "finite_float", "best_time"]
+
+
+def best_time(fn, repeat: int) -> float:
+    """Best wall time of ``repeat`` calls of ``fn()`` (seconds), for ``tetracmm bench``."""
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
 
 
 def load(args):
