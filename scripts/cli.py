@@ -18,6 +18,7 @@ COMMAND_MODULES = [
     "scripts.cmd_kinematics",
     "scripts.cmd_workspace",
     "scripts.cmd_bench",
+    "scripts.cmd_simulate",
     "scripts.cmd_budget",
     "scripts.cmd_calibrate",
 ]

@@ -135,6 +135,11 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     n = len(trajectory.times)
     vm.reset()
     vm.measure(trajectory.motors[0], random=False, approach=1)  # consistent, at rest
+    for qa, _, half in vm._backlash.values():
+        # start just inside the lower stop, so that the limit holds the carriage from step 0
+        # (MuJoCo activates a limit only at negative distance; from exactly on the stop the
+        # carriage would fall freely for one step, g dt^2 ~ 1e-5 m)
+        d.qpos[qa] = -half - 1e-8
     d.qvel[:] = 0.0
     d.qacc_warmstart[:] = 0.0
     d.time = 0.0

@@ -37,8 +37,8 @@ __all__ = ["spherical_joint", "runner_parallelism", "motor_backlash", "laser", "
            "BACKLASH_SOLREF", "BACKLASH_SOLIMP"]
 
 # stiff limits of a backlash gap (notes: softer limits let the gap overshoot by 2x)
-BACKLASH_SOLREF = (0.001, 1.0)
-BACKLASH_SOLIMP = (0.99, 0.999, 1e-5, 0.5, 2.0)
+BACKLASH_SOLREF = (0.002, 1.0)
+BACKLASH_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 
 
 def element(target, kind: str, name: str):

@@ -115,7 +115,12 @@ class VirtualMachine:
 
         self.geometry = load_geometry() if geometry is None else geometry
         self.perturbation = Perturbation.none() if perturbation is None else perturbation
-        base = mujoco.MjSpec.from_file(str(MACHINE_XML)) if spec is None else spec
+        if spec is None:
+            base = mujoco.MjSpec.from_file(str(MACHINE_XML))
+            # absolute mesh directory: the recorded XML (self.xml) compiles from anywhere
+            base.meshdir = str((MACHINE_XML.parent / base.meshdir).resolve())
+        else:
+            base = spec
         self.spec = self.perturbation.apply(base)
         self.model = self.spec.compile()
         self.settings = settings
