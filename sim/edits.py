@@ -179,17 +179,29 @@ def laser_cosine(target, leg, tilt):
 
 def abbe(target, leg, offset, angle):
     """eab: the beam of ``laser_i`` offset by ``offset`` m along the runner's x, and the
-    reflector ``reflector_i`` tilted by ``angle`` rad about the leg's y.
+    reflector ``reflector_i`` tilted by ``angle`` rad about the leg's y through the centre of
+    its face.
 
-    The offset beam meets the tilted face ``offset * tan(angle)`` nearer the laser: the
-    reading is that much short (offset times angle, §5.7).
+    The offset beam meets the tilted face ``offset * tan(angle)`` farther from the laser
+    (positive offset and angle): the reading is that much long (offset times angle, §5.7).
     """
     leg = _leg(leg)
     o, a = float(offset), float(angle)
     if not (np.isfinite(o) and np.isfinite(a)):
         raise ValueError(f"offset and angle must be finite, got {offset!r}, {angle!r}")
+    import mujoco
+
     _add_pos(element(target, "site", f"laser_origin_{leg}"), np.array([o, 0.0, 0.0]))
-    _rotate_local(element(target, "geom", f"reflector_{leg}"), small_rotation(0.0, a))
+    geom = element(target, "geom", f"reflector_{leg}")
+    # tilt about the centre of the reflecting face (half the thickness above the geom centre)
+    q0 = np.asarray(geom.quat, float)
+    q = small_rotation(0.0, a)
+    face = np.array([0.0, 0.0, float(np.ravel(geom.size)[1])])
+    moved, before = np.zeros(3), np.zeros(3)
+    mujoco.mju_rotVecQuat(moved, face, _qmul(q0, q))
+    mujoco.mju_rotVecQuat(before, face, q0 / np.linalg.norm(q0))
+    _add_pos(geom, before - moved)
+    _rotate_local(geom, q)
     return (("site", f"laser_origin_{leg}"), ("geom", f"reflector_{leg}"))
 
 

@@ -78,7 +78,7 @@ def _why(source, leg, s, r) -> str:
                         f"laser_origin_{leg}); the reading is r/cos(phi): l_{leg} cosine error",
         "eab": lambda: f"laser {leg}: beam offset {_um(s['offset'])} and reflector tilted "
                        f"{_urad(s['angle'])} (site laser_origin_{leg}, geom reflector_{leg}); the reading "
-                       f"is short by offset*tan(angle) = {float(s['offset']) * math.tan(float(s['angle'])) * 1e9:.4g} nm: "
+                       f"is long by offset*tan(angle) = {float(s['offset']) * math.tan(float(s['angle'])) * 1e9:.4g} nm: "
                        f"l_{leg} Abbe error",
         "etheta": lambda: f"leg {leg}: rotated {_urad(s['rotation'])} about the apex (body leg_{leg}); "
                           f"the angles between legs (beta, Eq 6) change: paper-mode error; the encoder mode "
