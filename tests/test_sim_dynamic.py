@@ -68,7 +68,8 @@ def test_rk4_and_bad_settings(line_run):
         VirtualMachine(g, settings=ModelSettings(integrator="leapfrog"))
 
 
-def test_a_mujoco_warning_stops_the_run():
+def test_a_mujoco_warning_stops_the_run(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warnings to ./MUJOCO_LOG.TXT
     g = kin.load_geometry()
     unstable = ModelSettings(timestep=0.02, motor_kp=1e9, motor_kv=0.0, eq_solref=(0.04, 1.0))
     vm = VirtualMachine(g, settings=unstable)
