@@ -18,7 +18,8 @@ import numpy as np
 
 from kinematics import LEGS, Geometry, forward, lengths_from_lasers, load_geometry, measure
 
-from .errors import ProjectionFailed
+from .edits import EDITS
+from .errors import ProjectionFailed, SimError
 from .mjcf import MACHINE_XML, ModelSettings, rotation_to_quat
 from .perturb import Perturbation
 
@@ -286,8 +287,6 @@ class VirtualMachine:
                 if inj.source == "em":
                     extra["abc".index(inj.leg)] += float(delta["gap"])
                     continue
-                from .edits import EDITS
-
                 args = (inj.leg,) if inj.leg is not None else ()
                 EDITS[inj.source][0](m, *args, **{p: (float(v) if np.ndim(v) == 0 else v) for p, v in delta.items()})
             self._initial_guess(z[k])
@@ -305,6 +304,9 @@ class VirtualMachine:
             mujoco.mj_sensorPos(m, d)
             out["enc"][k] = self.encoders_from_slides(d.sensordata[self._enc])
             out["las"][k] = d.sensordata[self._las]
+            if np.any(out["las"][k] < 0):
+                raise SimError(f"a laser beam missed its reflector at motors {z[k].tolist()} m "
+                               f"(readings {out['las'][k].tolist()})")
             out["tip"][k] = d.sensordata[self._tip_sensor:self._tip_sensor + 3]
             piv[k] = d.site_xpos[self._pivot_sites]
             if draws:
