@@ -21,6 +21,10 @@ the coordinate system (set up as in §5.3) all 21 are identifiable from poses th
 motor; a free CMM frame (:data:`FRAME_NAMES`, ``frame=True``) adds the 6 rigid-motion
 combinations, a motor that never moves makes its two slopes unidentifiable, and without the
 lasers the dead distances are.
+
+Optionally (``bore_offsets=True``) 6 nuisance parameters join: the runner bores' offsets from
+the pivots (Table 1's eb, :data:`BORE_NAMES`), which bend the mechanism's closure but not the
+measuring model; on the MuJoCo virtual machine they are the largest effect outside the 21.
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from kinematics.exceptions import TetracmmError
 from kinematics.linalg import inv3
 from kinematics.mechanism import PAIRS
 
-__all__ = ["PARAMETER_NAMES", "PARAMETER_SCALE", "FRAME_NAMES", "IdentificationError",
+__all__ = ["PARAMETER_NAMES", "PARAMETER_SCALE", "FRAME_NAMES", "BORE_NAMES", "IdentificationError",
            "CalibrationData", "Identifiability", "Calibration", "geometry_vector",
            "geometry_from_vector", "predict", "identification_jacobian", "measurement_jacobian",
            "identifiability", "calibrate", "observability_index", "select_poses",
@@ -49,6 +53,7 @@ PARAMETER_NAMES = tuple([f"h{c}_{leg}" for leg in _LEGS for c in "xyz"]
                         + ["theta_ab", "theta_bc", "theta_ca"])
 PARAMETER_SCALE = np.array([1.0] * 9 + [0.15] * 6 + [1.0] * 3 + [0.425] * 3)
 FRAME_NAMES = ("tx", "ty", "tz", "rx", "ry", "rz")
+BORE_NAMES = tuple(f"eb{k}_{leg}" for leg in _LEGS for k in (1, 2))
 _FRAME_SCALE = np.array([1.0, 1.0, 1.0, 0.425, 0.425, 0.425])
 _I = np.array([p[0] for p in PAIRS])
 _J = np.array([p[1] for p in PAIRS])
@@ -121,10 +126,65 @@ def _pivot_jacobian(encoders) -> np.ndarray:
     return out
 
 
-def predict(g: Geometry, encoders):
-    """Model tip (n, 3) m and laser readings (n, 3) m at encoders (n, 3) m (mechanism forward)."""
+def _bore_vectors(g: Geometry, bore) -> np.ndarray:
+    """Bore offsets (6,) m -> vectors (3, 3) in the frame's body coordinates, across each leg.
+
+    Components along ``e1 = z x v_i / |z x v_i|`` and ``e2 = v_i x e1`` (v_i the leg's direction).
+    """
+    v = g.leg_directions
+    e1 = np.cross([0.0, 0.0, 1.0], v)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(v, e1)
+    b = np.asarray(bore, dtype=float).reshape(3, 2)
+    return b[:, :1] * e1 + b[:, 1:] * e2
+
+
+def predict(g: Geometry, encoders, bore=None):
+    """Model tip (n, 3) m and laser readings (n, 3) m at encoders (n, 3) m (mechanism forward).
+
+    ``bore`` (6,) m, optional: runner-bore offsets (Table 1's eb, :data:`BORE_NAMES`): leg i's
+    axis misses its pivot by ``o_i`` across the leg, so ``p_i = tip + R (a_i v_i + o_i)`` with
+    ``a_i`` the distance along the axis that the laser measures (``r_i = a_i - d_i``). The axis
+    distances solve ``|q_i - q_j| = |p_i - p_j|`` (Newton), then tip and R follow by a rigid
+    fit of the body points q_i onto the pivots.
+    """
     pose = forward(g, encoders, strict=True, check_limits=False)
-    return pose.tip, pose.lengths - g.dead_distance
+    if bore is None or not np.any(bore):
+        return pose.tip, pose.lengths - g.dead_distance
+    p, v, o = pose.pivots, g.leg_directions, _bore_vectors(g, bore)
+    d2 = np.sum((p[..., _I, :] - p[..., _J, :]) ** 2, -1)
+    a = pose.lengths.copy()
+    rows = np.arange(3)
+    for _ in range(30):
+        q = a[..., None] * v + o
+        dq = q[..., _I, :] - q[..., _J, :]
+        jac = np.zeros(a.shape + (3,))
+        jac[..., rows, _I] = 2.0 * np.sum(dq * v[_I], -1)
+        jac[..., rows, _J] = -2.0 * np.sum(dq * v[_J], -1)
+        step = np.linalg.solve(jac, (np.sum(dq * dq, -1) - d2)[..., None])[..., 0]
+        a = a - step
+        if np.max(np.abs(step)) < 1e-17:
+            break
+    q = a[..., None] * v + o
+    qm, pm = q.mean(-2), p.mean(-2)
+    u, _, vt = np.linalg.svd(np.swapaxes(q - qm[..., None, :], -1, -2) @ (p - pm[..., None, :]))
+    vv, ut = np.swapaxes(vt, -1, -2), np.swapaxes(u, -1, -2)
+    vv[..., :, 2] *= np.sign(np.linalg.det(vv @ ut))[..., None]  # 3 points: proper rotation only
+    r = vv @ ut
+    tip = pm - np.einsum("...ij,...j->...i", r, qm)
+    return tip, a - g.dead_distance
+
+
+def _bore_jacobian(g: Geometry, encoders, bore, h: float = 1e-6) -> np.ndarray:
+    """d(tip, lasers)/d bore offsets by central differences, (n, 6, 6)."""
+    out = []
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = h
+        plus = np.concatenate(predict(g, encoders, bore + e), -1)
+        minus = np.concatenate(predict(g, encoders, bore - e), -1)
+        out.append((plus - minus) / (2 * h))
+    return np.stack(out, -1)
 
 
 def identification_jacobian(g: Geometry, encoders):
@@ -191,11 +251,15 @@ def _frame_jacobian(tip) -> np.ndarray:
     return out
 
 
-def _scaled_jacobian(g, data: CalibrationData, frame: bool):
+def _scaled_jacobian(g, data: CalibrationData, frame: bool, bore=None):
     tip, las, jac = identification_jacobian(g, data.encoders)
+    scale = PARAMETER_SCALE
+    if bore is not None:
+        jac = np.concatenate([jac, _bore_jacobian(g, data.encoders, bore)], axis=-1)
+        scale = np.concatenate([scale, np.ones(6)])
     if frame:
         jac = np.concatenate([jac, _frame_jacobian(tip)], axis=-1)
-    scale = np.concatenate([PARAMETER_SCALE, _FRAME_SCALE]) if frame else PARAMETER_SCALE
+        scale = np.concatenate([scale, _FRAME_SCALE])
     w = data.weights()
     return (jac * w[:, None] / scale).reshape(-1, jac.shape[-1]), scale
 
@@ -227,7 +291,7 @@ class Identifiability:
 
 
 def identifiability(g: Geometry, data: CalibrationData, *, frame: bool = False, use_lasers: bool = True,
-                    rtol: float = 1e-8, max_sigma: float = 1e-3) -> Identifiability:
+                    bore=None, rtol: float = 1e-8, max_sigma: float = 1e-3) -> Identifiability:
     """SVD, condition number and null space of the identification problem at ``g`` (see module).
 
     A singular value s of the weighted, scaled Jacobian is the inverse standard deviation (in
@@ -235,12 +299,12 @@ def identifiability(g: Geometry, data: CalibrationData, *, frame: bool = False, 
     if ``s < rtol * s_max`` (numerically null) or ``1 / s > max_sigma`` (so poorly determined
     that it is no calibration: by default worse than 1 mm; e.g. the tilt of the whole machine
     against a free CMM frame, seen only through the second-order change of the motor-path
-    scale).
+    scale). ``bore`` (6,) m adds the runner-bore offsets (:func:`predict`) at these values.
     """
-    jac, _ = _scaled_jacobian(g, data, frame)
+    jac, _ = _scaled_jacobian(g, data, frame, bore)
     if not use_lasers:
         jac = jac.reshape(len(data.encoders), 6, -1)[:, :3].reshape(-1, jac.shape[-1])
-    names = PARAMETER_NAMES + (FRAME_NAMES if frame else ())
+    names = PARAMETER_NAMES + (BORE_NAMES if bore is not None else ()) + (FRAME_NAMES if frame else ())
     sv, vt = np.linalg.svd(jac, full_matrices=True)[1:]
     rank = int(np.sum(sv > max(rtol * sv[0], 1.0 / max_sigma)))
     null = vt[rank:]
@@ -269,6 +333,7 @@ class Calibration:
     residual_rms_tip, residual_rms_laser : m   RMS of the final residuals
     chi2_per_dof : float           weighted cost / (6 n - free); about 1 if the model fits
     nfev : int
+    bore, bore_sigma : (6,) m or None   runner-bore offsets (``bore_offsets=True``)
     """
 
     geometry: Geometry
@@ -280,10 +345,12 @@ class Calibration:
     residual_rms_laser: float
     chi2_per_dof: float
     nfev: int
+    bore: np.ndarray | None = None
+    bore_sigma: np.ndarray | None = None
 
 
-def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, rtol: float = 1e-8,
-              max_sigma: float = 1e-3) -> Calibration:
+def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, bore_offsets: bool = False,
+              rtol: float = 1e-8, max_sigma: float = 1e-3) -> Calibration:
     """Identify all identifiable parameters from ``data``, starting at (and fixing others to) ``prior``.
 
     Parameters
@@ -293,51 +360,64 @@ def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, rtol: float
     data : CalibrationData
     fixed : iterable of str, optional
         Parameters to hold; by default those :func:`identifiability` finds unidentifiable.
+    bore_offsets : bool
+        Also identify the 6 runner-bore offsets (:data:`BORE_NAMES`, Table 1's eb) as nuisance
+        parameters: they move the tip through the mechanism but not the measuring model
+        (``|p_i - tip|`` differs from the axis distance by ``|o_i|^2 / 2 l``, ~1e-10 m), so
+        they are reported in ``bore``, not written to the Geometry; ``covariance`` is then the
+        21 parameters' marginal covariance.
     rtol, max_sigma : float
         Thresholds of the identifiability analysis (see :func:`identifiability`).
     """
     n = len(data.encoders)
     if n < 4:
         raise IdentificationError(f"need at least 4 calibration poses, got {n}")
-    ident = identifiability(prior, data, rtol=rtol, max_sigma=max_sigma)
+    b0 = np.zeros(6) if bore_offsets else None
+    ident = identifiability(prior, data, bore=b0, rtol=rtol, max_sigma=max_sigma)
+    names = ident.names
     fix = ident.fixed if fixed is None else tuple(fixed)
-    unknown = [f for f in fix if f not in PARAMETER_NAMES]
+    unknown = [f for f in fix if f not in names]
     if unknown:
-        raise IdentificationError(f"unknown parameter names {unknown}; expected {PARAMETER_NAMES}")
-    free = np.array([nm not in fix for nm in PARAMETER_NAMES])
-    v0 = geometry_vector(prior)
+        raise IdentificationError(f"unknown parameter names {unknown}; expected {names}")
+    free = np.array([nm not in fix for nm in names])
+    scale = np.concatenate([PARAMETER_SCALE, np.ones(len(names) - 21)])
+    v0 = np.concatenate([geometry_vector(prior), np.zeros(len(names) - 21)])
     w = data.weights()
     obs = np.concatenate([data.tip_cmm, data.lasers], axis=-1)
 
     def at(u):
         v = v0.copy()
-        v[free] += u / PARAMETER_SCALE[free]
-        return geometry_from_vector(prior, v)
+        v[free] += u / scale[free]
+        return geometry_from_vector(prior, v[:21]), (v[21:] if bore_offsets else None)
 
     def fun(u):
-        tip, las = predict(at(u), data.encoders)
+        g, b = at(u)
+        tip, las = predict(g, data.encoders, b)
         return ((np.concatenate([tip, las], -1) - obs) * w).ravel()
 
     def jac(u):
-        _, _, j = identification_jacobian(at(u), data.encoders)
-        return (j * w[:, None] / PARAMETER_SCALE)[..., free].reshape(6 * n, -1)
+        g, b = at(u)
+        _, _, j = identification_jacobian(g, data.encoders)
+        if bore_offsets:
+            j = np.concatenate([j, _bore_jacobian(g, data.encoders, b)], -1)
+        return (j * w[:, None] / scale)[..., free].reshape(6 * n, -1)
 
     sol = scipy.optimize.least_squares(fun, np.zeros(int(free.sum())), jac=jac, method="lm",
                                        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200)
-    g = at(sol.x)
+    g, b = at(sol.x)
     jf = jac(sol.x)
-    cov_u = np.linalg.inv(jf.T @ jf)
-    cov = np.zeros((21, 21))
-    s = PARAMETER_SCALE[free]
-    cov[np.ix_(free, free)] = cov_u / np.outer(s, s)
+    cov_all = np.zeros((len(names), len(names)))
+    cov_all[np.ix_(free, free)] = np.linalg.inv(jf.T @ jf) / np.outer(scale[free], scale[free])
     res = (sol.fun.reshape(n, 6) / w)
     dof = max(6 * n - int(free.sum()), 1)
-    final_ident = identifiability(g, data, rtol=rtol, max_sigma=max_sigma) if fixed is None else ident
+    final_ident = identifiability(g, data, bore=b, rtol=rtol, max_sigma=max_sigma) if fixed is None else ident
+    cov = cov_all[:21, :21]
     return Calibration(geometry=g, vector=geometry_vector(g), covariance=cov, sigma=np.sqrt(np.diag(cov)),
                        identifiability=final_ident,
                        residual_rms_tip=float(np.sqrt(np.mean(res[:, :3] ** 2))),
                        residual_rms_laser=float(np.sqrt(np.mean(res[:, 3:] ** 2))),
-                       chi2_per_dof=float(np.sum(sol.fun ** 2) / dof), nfev=int(sol.nfev))
+                       chi2_per_dof=float(np.sum(sol.fun ** 2) / dof), nfev=int(sol.nfev),
+                       bore=b, bore_sigma=None if b is None else np.sqrt(np.diag(cov_all)[21:]))
 
 
 def observability_index(g: Geometry, encoders, *, sigma_cmm: float, sigma_laser: float) -> float:

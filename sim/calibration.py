@@ -204,13 +204,14 @@ class SimMachine:
         return p + self.rng.normal(0, self.sigma_cmm, p.shape)
 
     def truth_vector(self, poses: int = 300) -> np.ndarray:
-        """The 21 parameters that best describe this machine: a noise-free calibration on ``poses``
-        configurations (the perturbation's effects outside the 21-parameter model, e.g. the
-        runner bores' offsets, are left in its residual, :attr:`model_error_m`)."""
+        """The 21 parameters that best describe this machine: a noise-free calibration (with the
+        runner-bore offsets) on ``poses`` configurations; the perturbation's effects outside that
+        model (backlash lag, probe offset, Abbé and cosine errors) are left in its residual,
+        :attr:`model_error_m` (RMS tip residual, m)."""
         if self._truth is None:
             z = pose_pool(self.nominal, poses, np.random.default_rng(12345))
             r = self.run(z, noise=False)
-            cal = calibrate(self.nominal, CalibrationData(r.encoders, r.lasers, r.tip, 1e-6, 1e-6))
+            cal = calibrate(self.nominal, CalibrationData(r.encoders, r.lasers, r.tip, 1e-6, 1e-6), bore_offsets=True)
             self._truth, self.model_error_m = cal.vector, cal.residual_rms_tip
         return self._truth
 
@@ -375,13 +376,14 @@ def _angles_with_sigma(lines):
 
 # ---- the full calibration and the evaluation ------------------------------------------------
 def full_calibration(machine: TruthMachine, *, poses: int = 40, pool: int = 400, prior: Geometry | None = None,
-                     rng: np.random.Generator | None = None, repeats: int = 1):
+                     rng: np.random.Generator | None = None, repeats: int = 1, bore_offsets: bool = True):
     """All 21 parameters at once (errors.identification) from ``poses`` master-CMM tips.
 
     The poses are chosen from a random candidate pool of ``pool`` configurations by D-optimal
     selection (:func:`errors.identification.select_poses`); at each the sensors are read
     ``repeats`` times (averaged) and the CMM measures the tip. Starts from (and fixes
-    unidentifiable parameters to) ``prior``, the nominal machine by default.
+    unidentifiable parameters to) ``prior``, the nominal machine by default. ``bore_offsets``
+    also identifies the runner-bore offsets (Table 1's eb) as nuisance parameters.
     Returns ``(Calibration, motors)``.
     """
     if poses < 4 or pool < poses:
@@ -395,7 +397,7 @@ def full_calibration(machine: TruthMachine, *, poses: int = 40, pool: int = 400,
     las = np.mean([r.lasers for r in reads], axis=0)
     tip = machine.cmm(reads[0].tip)
     data = CalibrationData(enc, las, tip, machine.sigma_cmm, machine.sigma_laser / np.sqrt(len(reads)))
-    cal = calibrate(g0, data)
+    cal = calibrate(g0, data, bore_offsets=bore_offsets)
     return dataclasses.replace(cal, geometry=cal.geometry.with_changes(
         name=f"{machine.nominal.name} (calibrated: full, {poses} poses)")), z
 

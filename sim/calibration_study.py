@@ -77,12 +77,13 @@ class MachineReport:
 
 
 def calibrate_machine(machine, *, poses: int = 60, repeats: int = 10, held_out: int = 200,
-                      rng: np.random.Generator | None = None, paper_kwargs=None) -> MachineReport:
+                      rng: np.random.Generator | None = None, paper_kwargs=None,
+                      bore_offsets: bool = True) -> MachineReport:
     """Paper procedure and full calibration of ``machine`` (a TruthMachine) and their pay-off."""
     rng = np.random.default_rng(0) if rng is None else rng
     g0: Geometry = machine.nominal
     paper = paper_procedure(machine, rng=rng, **(paper_kwargs or {}))
-    full, motors = full_calibration(machine, poses=poses, repeats=repeats, rng=rng)
+    full, motors = full_calibration(machine, poses=poses, repeats=repeats, rng=rng, bore_offsets=bore_offsets)
     ho = held_out_poses(g0, held_out, rng)
     quiet, noisy = machine.run(ho, noise=False), machine.run(ho, noise=True)
     before, after_paper, after_full = (evaluate(g, quiet) for g in (g0, paper.geometry, full.geometry))
@@ -145,7 +146,7 @@ class StudyResult:
 
 
 def payoff_study(nominal: Geometry, *, table: str = "actual", seeds=range(50), poses: int = 60,
-                 repeats: int = 10, held_out: int = 100,
+                 repeats: int = 10, held_out: int = 100, bore_offsets: bool = True,
                  machine_factory: Callable | None = None, progress: Callable | None = None) -> StudyResult:
     """:func:`calibrate_machine` on one seeded machine per seed (``machine_factory(nominal, table, rng)``,
     :meth:`KinematicMachine.draw` by default); ``progress(done, total)`` is called per machine."""
@@ -155,7 +156,8 @@ def payoff_study(nominal: Geometry, *, table: str = "actual", seeds=range(50), p
     for k, seed in enumerate(seeds):
         rng = np.random.default_rng(int(seed))
         machine = make(nominal, table, rng)
-        rep = calibrate_machine(machine, poses=poses, repeats=repeats, held_out=held_out, rng=rng)
+        rep = calibrate_machine(machine, poses=poses, repeats=repeats, held_out=held_out, rng=rng,
+                                bore_offsets=bore_offsets)
         rows.append([rep.rms_before_m, rep.rms_after_paper_m, rep.rms_after_full_m, rep.max_after_full_m,
                      rep.predicted_full_m, rep.rms_after_full_noisy_m, rep.rms_noise_floor_m])
         free = rep.full.sigma > 0

@@ -62,6 +62,20 @@ def test_noise_free_recovers_all_parameters():
     assert cal.residual_rms_tip < 1e-12
 
 
+def test_bore_offsets_recovered_noise_free():
+    """Runner bores that miss the pivots (Table 1's eb): the 27-parameter model recovers them and
+    the 21 to <= 1e-9 m; the 21-parameter model cannot fit such a machine exactly."""
+    truth, z = _truth(15), _poses(16, 60)
+    bore = np.random.default_rng(17).normal(0, 40e-6 / 3, 6)
+    tip, las = predict(truth, z, bore)
+    data = CalibrationData(z, las, tip, SIG_CMM, SIG_LASER)
+    cal = calibrate(NOMINAL, data, bore_offsets=True)
+    assert cal.identifiability.fixed == () and len(cal.identifiability.names) == 27
+    assert np.max(np.abs(cal.vector - geometry_vector(truth)) * PARAMETER_SCALE) <= 1e-9
+    assert np.max(np.abs(cal.bore - bore)) <= 1e-9
+    assert calibrate(NOMINAL, data).residual_rms_tip > 1e-7
+
+
 def test_unidentifiable_combinations_detected():
     g, z = _truth(5), _poses(6)
     data = _data(g, z)
