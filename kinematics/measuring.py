@@ -125,8 +125,10 @@ def pivot_heights(geometry: Geometry, lengths, reference_motor, hint, *, referen
         w = geometry.pivot_home[j] - p_i  # p_j(z) - p_i = w + z s
         a = s @ s
         bq = np.sum(w * s, -1)
-        disc = bq * bq - a * (np.sum(w * w, -1) - d2)  # (dz^2 of Eq 5) * a^2
-        ok &= disc >= 0
+        ww = np.sum(w * w, -1)
+        disc = bq * bq - a * (ww - d2)  # (dz^2 of Eq 5) * a^2
+        # level pivots: dz^2 = 0 exactly, which rounding can leave a few ulps below zero
+        ok &= disc >= -64 * np.finfo(float).eps * (bq * bq + a * (ww + d2))
         root = np.sqrt(np.maximum(disc, 0.0))
         z_plus, z_minus = (-bq + root) / a, (-bq - root) / a
         motors[..., j] = np.where(np.abs(z_plus - hint[..., j]) <= np.abs(z_minus - hint[..., j]),

@@ -29,6 +29,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from sim import Perturbation, VirtualMachine, build_trajectory, run_trajectory, write_rrd
+    from sim.seeding import independent_seeds
 
     if not args.speed > 0:
         raise ValueError(f"--speed must be > 0 m/s, got {args.speed}")
@@ -37,8 +38,9 @@ def run(args) -> int:
         import rerun  # noqa: F401
         import trimesh  # noqa: F401
     t0 = time.perf_counter()
-    pert = Perturbation.none() if args.errors == "none" else Perturbation.draw(g, args.errors, args.seed)
-    vm = VirtualMachine(g, pert, seed=args.seed)
+    draw_seed, noise_seed = independent_seeds(args.seed, 2)  # the draw and the noise: own streams
+    pert = Perturbation.none() if args.errors == "none" else Perturbation.draw(g, args.errors, draw_seed)
+    vm = VirtualMachine(g, pert, seed=noise_seed)
     traj = build_trajectory(args.trajectory, g, args.speed, vm.model.opt.timestep)
     progress = Progress(f"simulate {args.trajectory}")
     result = run_trajectory(vm, traj, progress=progress)

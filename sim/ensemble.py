@@ -1,0 +1,174 @@
+"""Many virtual machines against the analytic model, and the paper's 30-point experiment.
+
+:func:`ensemble_check`
+    M virtual machines drawn from a Table 1 column (seeded; each source split into its
+    systematic and random parts, :meth:`~sim.perturb.Perturbation.draw`) measure the
+    measuring points. Per point and axis, the spread of the simulated estimation error
+    across the machines, s, is compared with the analytic sigma (AM, Eq 10) and the Monte
+    Carlo sigma (MC): the ratio s / sigma_AM with its confidence interval from the chi-square
+    distribution of (M - 1) s^2 / sigma^2. The check passes when every interval contains 1
+    (simultaneous intervals: Bonferroni over the 3 n tests, each at (1 - confidence) / 3n),
+    or when one Table 1 source, left out of the AM, brings them all to contain 1: then the
+    report names the source whose physics the AM gets wrong and by how much.
+    The probe error ``ep`` is not drawn (it is kept out of the AM's 15 parameters, as in the
+    paper).
+:func:`points30_experiment`
+    One machine with actual errors measures the points; a virtual master CMM (5 um) measures
+    the true tips; per point the micro-CMM vs master difference against the AM and MC
+    volumetric 3 sigma (the paper's Fig 12).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy import stats
+
+from errors import InputModel, NominalState, analytic_model, monte_carlo
+from kinematics import Geometry, inverse
+
+from .machine import VirtualMachine
+from .master_cmm import MasterCMM
+from .perturb import SOURCES, Perturbation
+from .seeding import independent_seeds
+
+__all__ = ["EnsembleCheck", "ensemble_check", "Points30", "points30_experiment", "ratio_interval"]
+
+ENSEMBLE_SOURCES = tuple(s for s in SOURCES if s not in ("ep", "motor_path"))
+
+
+def ratio_interval(ratio, machines: int, confidence: float):
+    """Interval of sigma_true / sigma_ref given the observed s / sigma_ref from ``machines``
+    samples: ``ratio / sqrt(chi2_{1-a/2}/(M-1)) .. ratio / sqrt(chi2_{a/2}/(M-1))``.
+    Returns (..., 2)."""
+    a = 1.0 - confidence
+    dof = machines - 1
+    lo = np.sqrt(stats.chi2.ppf(1 - a / 2, dof) / dof)
+    hi = np.sqrt(stats.chi2.ppf(a / 2, dof) / dof)
+    r = np.asarray(ratio, float)
+    return np.stack([r / lo, r / hi], axis=-1)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class EnsembleCheck:
+    """Spread of the simulated errors across machines vs the AM and MC (SI, per point)."""
+
+    table: str
+    mode: str
+    machines: int
+    seed: int
+    confidence: float
+    sim_sigma: np.ndarray  # (n, 3) m
+    sim_mean: np.ndarray  # (n, 3) m
+    am_sigma: np.ndarray  # (n, 3) m
+    mc_sigma: np.ndarray  # (n, 3) m
+    ratio_sim_over_am: np.ndarray  # (n, 3)
+    ratio_sim_over_mc: np.ndarray  # (n, 3)
+    ci: np.ndarray  # (n, 3, 2) per-point intervals at `confidence`
+    ci_simultaneous: np.ndarray  # (n, 3, 2) Bonferroni over the 3 n tests
+    contains_one: bool
+    explained_by: str | None  # Table 1 source whose removal from the AM explains a failure
+    explained_ratio: np.ndarray | None  # (n, 3) s / sigma_AM without that source
+    am_change: float | None  # relative change of the mean AM sigma without that source
+    passed: bool
+
+    def to_dict(self) -> dict:
+        out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(self).items()}
+        return out
+
+
+def _draw_machines(geometry, table, machines, seed):
+    """(noise seed, Perturbation) of each machine, every stream independent."""
+    for m in range(machines):
+        draw_seed, noise_seed = independent_seeds(seed, 2, m)
+        yield noise_seed, Perturbation.draw(geometry, table, seed=draw_seed, sources=ENSEMBLE_SOURCES)
+
+
+def ensemble_check(geometry: Geometry, points, *, table: str = "actual", machines: int = 500, seed: int = 0,
+                   mode: str = "encoder", mc_trials: int = 10_000, confidence: float = 0.99,
+                   progress=None) -> EnsembleCheck:
+    """See the module docstring. ``progress(done, total)`` after each machine."""
+    if machines < 10:
+        raise ValueError(f"machines must be >= 10 for a spread, got {machines}")
+    tips = np.asarray(points, float)
+    motors = inverse(geometry, tips)
+    state = NominalState.from_tips(geometry, tips, motors=motors)
+    err = np.empty((machines, len(tips), 3))
+    for m, (s, pert) in enumerate(_draw_machines(geometry, table, machines, seed)):
+        qs = VirtualMachine(geometry, pert, seed=s).measure(motors, random=True)
+        err[m] = qs.estimate(geometry, mode).tip - qs.tip_true
+        if progress is not None:
+            progress(m + 1, machines)
+    inputs = InputModel.from_table(geometry, table)
+    am = analytic_model(state, inputs, mode=mode)
+    mc_seed = independent_seeds(seed, 1, machines)[0]
+    mc = monte_carlo(state, inputs, np.random.default_rng(mc_seed), trials=mc_trials, mode=mode)
+    s = err.std(axis=0, ddof=1)
+    ratio = s / am.sigma
+    ci = ratio_interval(ratio, machines, confidence)
+    sim_ci = ratio_interval(ratio, machines, 1.0 - (1.0 - confidence) / ratio.size)
+    contains = bool(np.all((sim_ci[..., 0] <= 1.0) & (sim_ci[..., 1] >= 1.0)))
+    explained, explained_ratio, change = None, None, None
+    if not contains:
+        for source in inputs.sources:
+            reduced = analytic_model(state, inputs.scaled(source, 0.0), mode=mode).sigma
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r2 = s / reduced
+            c2 = ratio_interval(r2, machines, 1.0 - (1.0 - confidence) / ratio.size)
+            if np.all(np.isfinite(r2)) and np.all((c2[..., 0] <= 1.0) & (c2[..., 1] >= 1.0)):
+                explained, explained_ratio = source, r2
+                change = float(np.mean(reduced) / np.mean(am.sigma) - 1.0)
+                break
+    return EnsembleCheck(table=table, mode=mode, machines=machines, seed=seed, confidence=confidence,
+                         sim_sigma=s, sim_mean=err.mean(axis=0), am_sigma=am.sigma, mc_sigma=mc.sigma,
+                         ratio_sim_over_am=ratio, ratio_sim_over_mc=s / mc.sigma, ci=ci,
+                         ci_simultaneous=sim_ci, contains_one=contains, explained_by=explained,
+                         explained_ratio=explained_ratio, am_change=change,
+                         passed=contains or explained is not None)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Points30:
+    """The 30-point experiment (Fig 12): one machine, a master CMM, the budget (SI)."""
+
+    table: str
+    mode: str
+    seed: int
+    tips: np.ndarray  # (n, 3) m nominal measuring points
+    tip_true: np.ndarray  # (n, 3) m
+    micro_cmm: np.ndarray  # (n, 3) m the micro-CMM's measurement (nominal geometry)
+    master_cmm: np.ndarray  # (n, 3) m
+    error_vs_master: np.ndarray  # (n,) m |micro - master|
+    error_vs_truth: np.ndarray  # (n,) m |micro - true tip|
+    am_3sigma: np.ndarray  # (n,) m volumetric
+    mc_3sigma: np.ndarray  # (n,) m volumetric
+    outside: list  # 1-based numbers of points with error_vs_master > am_3sigma
+    perturbation: dict
+
+    def to_dict(self) -> dict:
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(self).items()}
+
+
+def points30_experiment(geometry: Geometry, points, *, table: str = "actual", seed: int = 0,
+                        mode: str = "encoder", mc_trials: int = 10_000) -> Points30:
+    """See the module docstring. The machine includes every Table 1 source (``ep`` too)."""
+    tips = np.asarray(points, float)
+    motors = inverse(geometry, tips)
+    draw_seed, noise_seed, cmm_seed, mc_seed = independent_seeds(seed, 4)
+    pert = Perturbation.draw(geometry, table, seed=draw_seed)
+    qs = VirtualMachine(geometry, pert, seed=noise_seed).measure(motors, random=True)
+    micro = qs.estimate(geometry, mode).tip
+    master = MasterCMM.for_geometry(geometry, seed=cmm_seed).measure(qs.tip_true)
+    state = NominalState.from_tips(geometry, tips, motors=motors)
+    inputs = InputModel.from_table(geometry, table)
+    am = analytic_model(state, inputs, mode=mode)
+    mc = monte_carlo(state, inputs, np.random.default_rng(mc_seed), trials=mc_trials, mode=mode)
+    mc_vol = 3.0 * np.sqrt(np.sum(mc.sigma**2, axis=-1))
+    diff = np.linalg.norm(micro - master, axis=-1)
+    return Points30(table=table, mode=mode, seed=seed, tips=tips, tip_true=qs.tip_true, micro_cmm=micro,
+                    master_cmm=master, error_vs_master=diff,
+                    error_vs_truth=np.linalg.norm(micro - qs.tip_true, axis=-1),
+                    am_3sigma=am.volumetric_3sigma, mc_3sigma=mc_vol,
+                    outside=(np.flatnonzero(diff > am.volumetric_3sigma) + 1).tolist(),
+                    perturbation=pert.to_dict())
