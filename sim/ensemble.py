@@ -25,7 +25,7 @@ import dataclasses
 import numpy as np
 from scipy import stats
 
-from errors import InputModel, NominalState, analytic_model, monte_carlo
+from errors import InputModel, NominalState, analytic_model, error_budget, monte_carlo
 from kinematics import Geometry, inverse
 
 from .machine import VirtualMachine
@@ -145,9 +145,12 @@ class Points30:
     mc_3sigma: np.ndarray  # (n,) m volumetric
     outside: list  # 1-based numbers of points with error_vs_master > am_3sigma
     perturbation: dict
+    budget: object = None  # errors.Budget: AM and MC at the points (for Figs 12 and 13)
 
     def to_dict(self) -> dict:
-        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(self).items()}
+        return {f.name: (v.tolist() if isinstance(v, np.ndarray) else v)
+                for f in dataclasses.fields(self) if f.name != "budget"
+                for v in [getattr(self, f.name)]}
 
 
 def points30_experiment(geometry: Geometry, points, *, table: str = "actual", seed: int = 0,
@@ -160,15 +163,12 @@ def points30_experiment(geometry: Geometry, points, *, table: str = "actual", se
     qs = VirtualMachine(geometry, pert, seed=noise_seed).measure(motors, random=True)
     micro = qs.estimate(geometry, mode).tip
     master = MasterCMM.for_geometry(geometry, seed=cmm_seed).measure(qs.tip_true)
-    state = NominalState.from_tips(geometry, tips, motors=motors)
-    inputs = InputModel.from_table(geometry, table)
-    am = analytic_model(state, inputs, mode=mode)
-    mc = monte_carlo(state, inputs, np.random.default_rng(mc_seed), trials=mc_trials, mode=mode)
-    mc_vol = 3.0 * np.sqrt(np.sum(mc.sigma**2, axis=-1))
+    budget = error_budget(geometry, values=table, mode=mode, points=tips, trials=mc_trials, seed=mc_seed)
+    am_vol, mc_vol = budget.am.volumetric_3sigma, budget.mc.volumetric_3sigma
     diff = np.linalg.norm(micro - master, axis=-1)
     return Points30(table=table, mode=mode, seed=seed, tips=tips, tip_true=qs.tip_true, micro_cmm=micro,
                     master_cmm=master, error_vs_master=diff,
                     error_vs_truth=np.linalg.norm(micro - qs.tip_true, axis=-1),
-                    am_3sigma=am.volumetric_3sigma, mc_3sigma=mc_vol,
-                    outside=(np.flatnonzero(diff > am.volumetric_3sigma) + 1).tolist(),
-                    perturbation=pert.to_dict())
+                    am_3sigma=am_vol, mc_3sigma=mc_vol,
+                    outside=(np.flatnonzero(diff > am_vol) + 1).tolist(),
+                    perturbation=pert.to_dict(), budget=budget)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_rrd", "body_meshes", "APPLICATION_ID"]
+__all__ = ["write_rrd", "log_run", "body_meshes", "APPLICATION_ID"]
 
 APPLICATION_ID = "tetracmm"
 
@@ -112,6 +112,17 @@ def write_rrd(path, run, vm, geometry, *, metadata: dict | None = None, mode: st
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+    rec.save(str(path), default_blueprint=_blueprint())
+    with rec:
+        log_run(rec, run, vm, geometry, metadata=metadata, mode=mode)
+    return path
+
+
+def log_run(rec, run, vm, geometry, *, metadata: dict | None = None, mode: str = "encoder") -> None:
+    """Log a finished dynamic run into the open recording ``rec`` (entities: module docstring)."""
+    import rerun as rr
+
     estimate = run.estimate(geometry, mode)
     err = estimate - run.tip_true
     err_norm = np.linalg.norm(err, axis=-1)
@@ -119,8 +130,6 @@ def write_rrd(path, run, vm, geometry, *, metadata: dict | None = None, mode: st
     steps = rr.TimeColumn("step", sequence=np.arange(n))
     simt = rr.TimeColumn("sim_time", duration=run.times)
     idx = [steps, simt]
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
-    rec.save(str(path), default_blueprint=_blueprint())
     meta = {"trajectory": run.trajectory.name, "speed_m_s": run.trajectory.speed,
             "steps": n, "sim_seconds": run.sim_seconds, "wall_seconds": run.wall_seconds,
             "perturbation": vm.perturbation.to_dict(), "seed": vm.seed,
@@ -128,37 +137,35 @@ def write_rrd(path, run, vm, geometry, *, metadata: dict | None = None, mode: st
             "max_constraint_residual_m": float(run.residual.max()),
             "max_estimation_error_m": float(err_norm.max())}
     meta.update(metadata or {})
-    with rec:
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        for name, (v, f, rgba) in body_meshes(vm.model).items():
-            color = (np.clip(rgba[:3], 0, 1) * 255).astype(np.uint8)
-            rec.log(f"world/machine/{name}", rr.Mesh3D(vertex_positions=v, triangle_indices=f,
-                                                       albedo_factor=color), static=True)
-        for j, name in enumerate(run.body_names):
-            q = run.body_quat[:, j][:, [1, 2, 3, 0]]  # MuJoCo wxyz -> Rerun xyzw
-            rec.send_columns(f"world/machine/{name}", indexes=idx,
-                             columns=rr.Transform3D.columns(translation=run.body_pos[:, j], quaternion=q))
-        rec.send_columns("world/probe/tip", indexes=idx,
-                         columns=rr.Points3D.columns(positions=run.tip_true, radii=np.full(n, 0.002)))
-        rec.send_columns("world/probe/estimate", indexes=idx,
-                         columns=rr.Points3D.columns(positions=estimate, radii=np.full(n, 0.0015)))
-        rec.log("world/probe/trace", rr.LineStrips3D([run.tip_true], colors=[[0, 200, 0]]), static=True)
-        rec.log("world/probe/planned", rr.LineStrips3D([run.trajectory.tips], colors=[[120, 120, 255]]),
-                static=True)
-        metrics = {"estimation_error_m": err_norm, "constraint_residual_m": run.residual,
-                   "estimation_error_x_m": err[:, 0], "estimation_error_y_m": err[:, 1],
-                   "estimation_error_z_m": err[:, 2]}
-        for name, values in metrics.items():
-            rec.log(f"metrics/{name}", rr.SeriesLines(names=name), static=True)
-            rec.send_columns(f"metrics/{name}", indexes=idx,
-                             columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
-        rec.log("run", rr.AnyValues(**{k: (json.dumps(v) if isinstance(v, (dict, list)) else v)
-                                       for k, v in meta.items()}), static=True)
-        lines = [f"{run.trajectory.name} at {run.trajectory.speed * 1e3:.3g} mm/s, {n} steps",
-                 vm.perturbation.describe(),
-                 f"max constraint residual {run.residual.max():.3e} m, max estimation error "
-                 f"{err_norm.max():.3e} m, {run.real_time_factor:.1f}x real time"]
-        rec.send_columns("events", indexes=[rr.TimeColumn("step", sequence=[0, 0, n - 1]),
-                                            rr.TimeColumn("sim_time", duration=[0.0, 0.0, run.times[-1]])],
-                         columns=rr.TextLog.columns(text=lines))
-    return path
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    for name, (v, f, rgba) in body_meshes(vm.model).items():
+        color = (np.clip(rgba[:3], 0, 1) * 255).astype(np.uint8)
+        rec.log(f"world/machine/{name}", rr.Mesh3D(vertex_positions=v, triangle_indices=f,
+                                                   albedo_factor=color), static=True)
+    for j, name in enumerate(run.body_names):
+        q = run.body_quat[:, j][:, [1, 2, 3, 0]]  # MuJoCo wxyz -> Rerun xyzw
+        rec.send_columns(f"world/machine/{name}", indexes=idx,
+                         columns=rr.Transform3D.columns(translation=run.body_pos[:, j], quaternion=q))
+    rec.send_columns("world/probe/tip", indexes=idx,
+                     columns=rr.Points3D.columns(positions=run.tip_true, radii=np.full(n, 0.002)))
+    rec.send_columns("world/probe/estimate", indexes=idx,
+                     columns=rr.Points3D.columns(positions=estimate, radii=np.full(n, 0.0015)))
+    rec.log("world/probe/trace", rr.LineStrips3D([run.tip_true], colors=[[0, 200, 0]]), static=True)
+    rec.log("world/probe/planned", rr.LineStrips3D([run.trajectory.tips], colors=[[120, 120, 255]]),
+            static=True)
+    metrics = {"estimation_error_m": err_norm, "constraint_residual_m": run.residual,
+               "estimation_error_x_m": err[:, 0], "estimation_error_y_m": err[:, 1],
+               "estimation_error_z_m": err[:, 2]}
+    for name, values in metrics.items():
+        rec.log(f"metrics/{name}", rr.SeriesLines(names=name), static=True)
+        rec.send_columns(f"metrics/{name}", indexes=idx,
+                         columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
+    rec.log("run", rr.AnyValues(**{k: (json.dumps(v) if isinstance(v, (dict, list)) else v)
+                                   for k, v in meta.items()}), static=True)
+    lines = [f"{run.trajectory.name} at {run.trajectory.speed * 1e3:.3g} mm/s, {n} steps",
+             vm.perturbation.describe(),
+             f"max constraint residual {run.residual.max():.3e} m, max estimation error "
+             f"{err_norm.max():.3e} m, {run.real_time_factor:.1f}x real time"]
+    rec.send_columns("events", indexes=[rr.TimeColumn("step", sequence=[0, 0, n - 1]),
+                                        rr.TimeColumn("sim_time", duration=[0.0, 0.0, run.times[-1]])],
+                     columns=rr.TextLog.columns(text=lines))

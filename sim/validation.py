@@ -50,12 +50,15 @@ class NominalAgreement:
     dynamic_max: dict  # mode -> m
     dynamic_residual_max: float
     dynamic_trajectory: str
-    dynamic_bound: float  # m: the allowed dynamic error (see nominal_agreement)
+    dynamic_bound: dict  # mode -> m: the largest allowed dynamic error (see nominal_agreement)
     limit: float
     passed: bool
+    run: object = None  # the dynamic run (sim.dynamics.DynamicRun), for the log
+    machine: object = None  # its VirtualMachine
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.name not in ("run", "machine")}
 
 
 def nominal_agreement(geometry: Geometry, *, configurations: int = 200, seed: int = 0,
@@ -67,9 +70,10 @@ def nominal_agreement(geometry: Geometry, *, configurations: int = 200, seed: in
     respected), both modes; the paper mode only where its gain is below
     :data:`PAPER_GAIN_LIMIT` (nearer level pivots it amplifies rounding without bound).
     Dynamic: the ``trajectory`` at ``speed`` m/s through the actuators; the estimate may
-    differ from the tip by what the soft constraints leave: the bound is
-    ``(1 + gain) * residual`` per step (a violation r moves each sensed quantity by at most
-    r, and the encoder-mode gain from lengths to tip is about 1.3).
+    differ from the tip by what the soft constraints leave: at every step the error must be
+    within the first-order effect of the recorded violation r (every pivot coordinate and
+    length off by r, every leg angle by 2 r / l_min, through the analytic Jacobian), in both
+    modes (the paper mode where its gain is below :data:`PAPER_GAIN_LIMIT`).
     """
     from kinematics import forward, limit_violations
 
@@ -93,26 +97,37 @@ def nominal_agreement(geometry: Geometry, *, configurations: int = 200, seed: in
         m = qs.estimate(geometry, mode)
         use = m.gain < PAPER_GAIN_LIMIT if mode == "paper" else np.ones(len(motors), bool)
         qs_max[mode] = float(np.max(np.linalg.norm(m.tip - qs.tip_true, axis=-1)[use]))
-    run = run_trajectory(VirtualMachine(geometry), build(trajectory, geometry, speed=speed))
+    vm_dyn = VirtualMachine(geometry)
+    run = run_trajectory(vm_dyn, build(trajectory, geometry, speed=speed, dt=vm_dyn.model.opt.timestep),
+                         noise=False)
     if progress is not None:
         progress(2, 2)
-    dyn = {}
-    bound = np.inf
+    dyn, bound, dyn_ok = {}, {}, True
     for mode in ("encoder", "paper"):
         est = measure(geometry, run.encoders, lengths_from_lasers(geometry, run.lasers), mode=mode, strict=False)
         err = np.linalg.norm(est.tip - run.tip_true, axis=-1)
         use = est.ok & (est.gain < PAPER_GAIN_LIMIT)
+        allowed = np.full(len(err), np.inf)
+        allowed[use] = _residual_bound(geometry, est, use, run.residual[use], mode)
         dyn[mode] = float(np.max(err[use])) if np.any(use) else float("nan")
-        if mode == "encoder":
-            excess = err - (1.0 + est.gain) * run.residual
-            bound = float(np.max((1.0 + est.gain) * run.residual))
-            dyn_ok = bool(np.all(excess <= 1e-15))
+        bound[mode] = float(np.max(allowed[use])) if np.any(use) else float("nan")
+        dyn_ok &= bool(np.all(err[use] <= allowed[use] + 1e-15))
     passed = all(v <= limit for v in qs_max.values()) and dyn_ok
     return NominalAgreement(configurations=len(motors), quasi_static_max=qs_max,
                             quasi_static_residual_max=qs.max_residual, dynamic_max=dyn,
                             dynamic_residual_max=float(np.max(run.residual)),
                             dynamic_trajectory=trajectory, dynamic_bound=bound, limit=limit,
-                            passed=passed)
+                            passed=passed, run=run, machine=vm_dyn)
+
+
+def _residual_bound(geometry, est, use, residual, mode):
+    """First-order bound of the tip error a constraint violation ``residual`` can cause: each
+    pivot coordinate and leg length off by at most r, each leg angle by at most 2 r / l_min,
+    through the analytic Jacobian at the measured state."""
+    state = NominalState(geometry, est.tip[use], est.motors[use], est.pivots[use], est.lengths[use])
+    jac = np.linalg.norm(jacobian(state, mode=mode), axis=-2)  # (n, 15) column norms
+    per_r = jac[:, :12].sum(-1) + jac[:, 14] * 2.0 / geometry.leg_length_limits[0]
+    return per_r * residual
 
 
 # ---- column by column -------------------------------------------------------------------------

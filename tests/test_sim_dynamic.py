@@ -95,7 +95,12 @@ def test_simulate_writes_json_and_a_readable_rrd(tmp_path, capsys):
     for key in ("max_constraint_residual_m", "max_estimation_error_m", "steps", "sim_seconds",
                 "wall_seconds", "samples"):
         assert key in out
-    assert out["perturbation"]["origin"] == "design" and out["perturbation"]["seed"] == 3
+    from sim.seeding import independent_seeds
+
+    # the draw has its own stream, derived from the run's seed (the noise has another)
+    assert out["seed"] == 3
+    assert out["perturbation"]["origin"] == "design"
+    assert out["perturbation"]["seed"] == independent_seeds(3, 2)[0]
     for s in out["samples"]:
         assert set(s) >= {"motors", "tip_true", "lasers", "encoders", "tip_estimate"}
         assert len(s["tip_true"]) == 3
