@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from errors.identification import PARAMETER_NAMES, PARAMETER_SCALE
+from errors.identification import BORE_NAMES, PARAMETER_NAMES, PARAMETER_SCALE
 from kinematics import Geometry
 
 from .calibration import (KinematicMachine, evaluate, full_calibration, held_out_poses, noise_floor,
@@ -60,7 +60,14 @@ class MachineReport:
             "identified": named(full.vector),
             "truth": None if self.truth is None else named(self.truth),
             "sigma": named(full.sigma),
-            "paper": {"identified": named(self.paper.vector), "sigma": named(self.paper.sigma)},
+            "paper": {"identified": named(self.paper.vector), "sigma": named(self.paper.sigma),
+                      "ball_o_measured": self.paper.ball_o.tolist(),
+                      "pivot_sphere_fits": self.paper.pivots_fit.tolist(),
+                      "pivot_sphere_fits_sigma": self.paper.pivots_fit_sigma.tolist(),
+                      "dead_distance_sd": self.paper.dead_distance_sigma.tolist(),
+                      "leg_angles_sigma": self.paper.leg_angles_sigma.tolist()},
+            "bore_offsets": None if full.bore is None else dict(zip(BORE_NAMES, full.bore.tolist())),
+            "bore_offsets_sigma": None if full.bore is None else dict(zip(BORE_NAMES, full.bore_sigma.tolist())),
             "condition_number": ident.condition_number,
             "singular_values": ident.singular_values.tolist(),
             "fixed": list(ident.fixed),

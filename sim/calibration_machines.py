@@ -1,0 +1,237 @@
+"""The machines a calibration runs on, behind one small interface (:class:`TruthMachine`).
+
+A machine runs quasi-statically at commanded motor coordinates and reports its sensors
+(encoders and lasers, with or without their random noise) and the true positions of the
+probe tip, the leg axes and the reference balls; a virtual master CMM measures such true
+points with its noise.
+
+* :class:`KinematicMachine`: a stand-in built on :func:`kinematics.forward` of a perturbed
+  :class:`~kinematics.Geometry` with Gaussian sensors (numpy only).
+* :class:`SimMachine`: the MuJoCo virtual machine (:class:`sim.machine.VirtualMachine`) with a
+  :class:`sim.perturb.Perturbation`.
+
+Reference balls (a documented rigid model; the paper gives no dimensions):
+
+* ``O`` (§5.3): fixed on the lower frame midway between the motors a and b,
+  :data:`BALL_O_HEIGHT` below the pivots.
+* ``m_i`` (§5.4): on motor i's bracket, which translates with the carriage:
+  ``m_i = p_i(z_i) + M_i``, ``M_i`` = :data:`BRACKET_OFFSET` radially out and down.
+* ``s_i`` (§5.4): on runner block i, which turns with the tetrahedron about the pivot:
+  ``s_i = p_i + R_frame S``, ``S`` = :data:`RUNNER_OFFSET` in the frame's body coordinates
+  (so ``|s_i - p_i|`` is constant and a sphere fit of s_i gives p_i).
+
+Also the pose generators: :func:`pose_pool` (calibration candidates) and
+:func:`held_out_poses` (evaluation tips in the paper's 100 mm design cube).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Protocol
+
+import numpy as np
+
+from errors.identification import CalibrationData, calibrate, geometry_from_vector, geometry_vector
+from kinematics import Geometry, forward
+from kinematics.exceptions import TetracmmError
+from kinematics.mechanism import limit_violations, singular_margin
+
+__all__ = ["CalibrationInputError", "Readings", "TruthMachine", "KinematicMachine", "SimMachine",
+           "pose_pool", "held_out_poses", "admissible", "BALL_O_HEIGHT", "BRACKET_OFFSET", "RUNNER_OFFSET"]
+
+BALL_O_HEIGHT = 0.40          # m below the home pivots
+BRACKET_OFFSET = (0.040, -0.030)  # m: radially outward, vertical
+RUNNER_OFFSET = np.array([0.0, 0.035, 0.0])  # m in the frame's body coordinates (about the leg)
+
+
+class CalibrationInputError(TetracmmError):
+    """Bad settings for a calibration run (too few positions, poses outside the workspace)."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Readings:
+    """One batch of quasi-static configurations (n first).
+
+    tip : (n, 3) m true tip · encoders, lasers : (n, 3) m sensor readings ·
+    balls_m, balls_s : (n, 3, 3) m true centres of m_i and s_i (legs on axis -2) ·
+    leg_axes : (n, 3, 3) true unit directions of the legs from the tip (what the CMM probes in §5.5).
+    """
+
+    tip: np.ndarray
+    encoders: np.ndarray
+    lasers: np.ndarray
+    balls_m: np.ndarray
+    balls_s: np.ndarray
+    leg_axes: np.ndarray
+
+
+class TruthMachine(Protocol):
+    """What the calibration needs from a (virtual) machine."""
+
+    nominal: Geometry
+    sigma_cmm: float        # m, per coordinate of a master-CMM point
+    sigma_laser: float      # m, random part of a laser reading
+    sigma_encoder: float    # m, random part of an encoder reading
+    ball_o: np.ndarray      # (3,) m, true centre of the reference ball O
+
+    def run(self, motors, *, noise: bool = True) -> Readings: ...
+
+    def cmm(self, points) -> np.ndarray: ...
+
+
+class KinematicMachine:
+    """Kinematic stand-in for the virtual machine: a true :class:`Geometry` and Gaussian sensors.
+
+    Systematic part: ``truth`` (pivots, motor paths, dead distances, leg angles), which the
+    micro-CMM does not know (it starts from ``nominal``). Random part: per-reading noise of
+    the encoders (``sigma_encoder``, backlash em) and lasers (``sigma_laser``, ed), and the
+    master CMM (``sigma_cmm`` per coordinate), all from one seeded generator.
+    """
+
+    def __init__(self, nominal: Geometry, truth: Geometry, *, sigma_cmm: float, sigma_laser: float,
+                 sigma_encoder: float, rng: np.random.Generator):
+        self.nominal, self.truth, self.rng = nominal, truth, rng
+        self.sigma_cmm, self.sigma_laser, self.sigma_encoder = sigma_cmm, sigma_laser, sigma_encoder
+        mid = 0.5 * (truth.pivot_home[0] + truth.pivot_home[1])
+        self.ball_o = np.array([mid[0], mid[1], truth.pivot_home[:, 2].mean() - BALL_O_HEIGHT])
+        radial = truth.pivot_home[:, :2] / np.linalg.norm(truth.pivot_home[:, :2], axis=1, keepdims=True)
+        self._bracket = np.column_stack([BRACKET_OFFSET[0] * radial, np.full(3, BRACKET_OFFSET[1])])
+
+    @classmethod
+    def draw(cls, nominal: Geometry, table: str, rng: np.random.Generator, *, noise_scale: float = 1.0):
+        """A seeded machine from Table 1 column ``table`` (sigma = epsilon/3, Eq 13).
+
+        Systematic: pivot x, y by sqrt(es^2 + eb^2)/3, z by es/3; path slopes so the path's x
+        and y deviate by eb/3 over the half stroke; dead distances by ed/(3 sqrt 2); leg angles
+        by etheta/(3 l_home). Random: lasers ed/(3 sqrt 2) (ed's variance split evenly between
+        bias and noise), encoders em/3, master CMM accuracy/3. ``noise_scale`` multiplies the
+        random sensor parts.
+        """
+        t = nominal.error_table(table)
+        v = geometry_vector(nominal).copy()
+        sxy, sz = np.hypot(t.es, t.eb) / 3, t.es / 3
+        v[:9] += rng.normal(0, 1, 9) * np.tile([sxy, sxy, sz], 3)
+        half = 0.5 * (nominal.motor_stroke[1] - nominal.motor_stroke[0])
+        v[9:15] += rng.normal(0, t.eb / 3 / half, 6)
+        v[15:18] += rng.normal(0, t.ed / (3 * np.sqrt(2)), 3)
+        l_home = forward(nominal, np.zeros(3), check_limits=False).lengths.mean()
+        v[18:21] += rng.normal(0, t.etheta / 3 / l_home, 3)
+        truth = geometry_from_vector(nominal, v).with_changes(name=f"{nominal.name} (truth)")
+        return cls(nominal, truth, sigma_cmm=nominal.master_cmm_accuracy / 3,
+                   sigma_laser=noise_scale * t.ed / (3 * np.sqrt(2)), sigma_encoder=noise_scale * t.em / 3,
+                   rng=rng)
+
+    def truth_vector(self) -> np.ndarray:
+        """The true 21 parameters (errors.identification order)."""
+        return geometry_vector(self.truth)
+
+    def run(self, motors, *, noise: bool = True) -> Readings:
+        z = np.asarray(motors, dtype=float)
+        pose = forward(self.truth, z, strict=False, check_limits=False)
+        if not np.all(pose.ok):
+            raise CalibrationInputError(f"{int(np.sum(~pose.ok))} configurations have no solution")
+        enc, las = z.copy(), pose.lengths - self.truth.dead_distance
+        if noise:
+            enc = enc + self.rng.normal(0, self.sigma_encoder, enc.shape)
+            las = las + self.rng.normal(0, self.sigma_laser, las.shape)
+        balls_s = pose.pivots + np.einsum("nij,j->ni", pose.rotation, RUNNER_OFFSET)[:, None, :]
+        axes = (pose.pivots - pose.tip[:, None, :]) / pose.lengths[..., None]
+        return Readings(tip=pose.tip, encoders=enc, lasers=las, balls_m=pose.pivots + self._bracket,
+                        balls_s=balls_s, leg_axes=axes)
+
+    def cmm(self, points) -> np.ndarray:
+        p = np.asarray(points, dtype=float)
+        return p + self.rng.normal(0, self.sigma_cmm, p.shape)
+
+
+class SimMachine:
+    """The MuJoCo virtual machine (:class:`sim.machine.VirtualMachine`) behind the TruthMachine interface.
+
+    The sensors and the true tip and pivots come from the quasi-static runs of the perturbed
+    model (``random=noise`` draws the perturbation's random parts); the master CMM (``cmm``,
+    ``sigma_cmm`` = accuracy/3 per coordinate) and the reference balls m_i, s_i (the rigid
+    offsets of this module, s_i turned with the frame's rotation as seen from the true tip
+    and pivots) are added here. ``sigma_laser`` and ``sigma_encoder`` are the random parts the
+    perturbation records for ed and em (rms over the legs).
+    """
+
+    def __init__(self, nominal: Geometry, perturbation, *, seed: int = 0, rng: np.random.Generator | None = None):
+        from .machine import VirtualMachine
+
+        self.nominal, self.perturbation = nominal, perturbation
+        self.vm = VirtualMachine(nominal, perturbation, seed=seed)
+        self.rng = np.random.default_rng(seed + 1) if rng is None else rng
+        self.sigma_cmm = nominal.master_cmm_accuracy / 3
+
+        def rms(source, key):
+            v = [float(np.ravel(i.random[key])[0]) for i in perturbation.injections if i.source == source]
+            return float(np.sqrt(np.mean(np.square(v)))) if v else 0.0
+
+        self.sigma_laser, self.sigma_encoder = rms("ed", "bias"), rms("em", "gap")
+        g = nominal
+        mid = 0.5 * (g.pivot_home[0] + g.pivot_home[1])
+        self.ball_o = np.array([mid[0], mid[1], g.pivot_home[:, 2].mean() - BALL_O_HEIGHT])
+        radial = g.pivot_home[:, :2] / np.linalg.norm(g.pivot_home[:, :2], axis=1, keepdims=True)
+        self._bracket = np.column_stack([BRACKET_OFFSET[0] * radial, np.full(3, BRACKET_OFFSET[1])])
+        self._body = g.leg_directions
+        self._truth = None
+
+    @classmethod
+    def draw(cls, nominal: Geometry, table: str, rng: np.random.Generator, **kw):
+        """A machine with :meth:`sim.perturb.Perturbation.draw` of ``table`` (seed from ``rng``)."""
+        from .perturb import Perturbation
+
+        seed = int(rng.integers(2 ** 31))
+        return cls(nominal, Perturbation.draw(nominal, table, seed=seed, **kw), seed=seed, rng=rng)
+
+    def run(self, motors, *, noise: bool = True) -> Readings:
+        q = self.vm.measure(np.atleast_2d(motors), random=noise)
+        legs = q.pivots_true - q.tip_true[:, None, :]
+        axes = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
+        rot = np.swapaxes(axes, -1, -2) @ np.linalg.inv(self._body.T)  # frame rotation (body -> world)
+        u, _, vt = np.linalg.svd(rot)
+        rot = u @ vt
+        balls_s = q.pivots_true + np.einsum("nij,j->ni", rot, RUNNER_OFFSET)[:, None, :]
+        return Readings(tip=q.tip_true, encoders=q.encoders, lasers=q.lasers,
+                        balls_m=q.pivots_true + self._bracket, balls_s=balls_s, leg_axes=axes)
+
+    def cmm(self, points) -> np.ndarray:
+        p = np.asarray(points, dtype=float)
+        return p + self.rng.normal(0, self.sigma_cmm, p.shape)
+
+    def truth_vector(self, poses: int = 300) -> np.ndarray:
+        """The 21 parameters that best describe this machine: a noise-free calibration (with the
+        runner-bore offsets) on ``poses`` configurations; the perturbation's effects outside that
+        model (backlash lag, probe offset, Abbé and cosine errors) are left in its residual,
+        :attr:`model_error_m` (RMS tip residual, m)."""
+        if self._truth is None:
+            z = pose_pool(self.nominal, poses, np.random.default_rng(12345))
+            r = self.run(z, noise=False)
+            cal = calibrate(self.nominal, CalibrationData(r.encoders, r.lasers, r.tip, 1e-6, 1e-6), bore_offsets=True)
+            self._truth, self.model_error_m = cal.vector, cal.residual_rms_tip
+        return self._truth
+
+
+# ---- poses ---------------------------------------------------------------------------------
+def admissible(g: Geometry, z, margin=0.2):
+    pose = forward(g, z, strict=False, check_limits=False)
+    bad = np.any(np.stack(list(limit_violations(g, pose).values())), axis=0)
+    with np.errstate(invalid="ignore"):
+        return ~bad & (singular_margin(g, pose) > margin)
+
+
+def pose_pool(g: Geometry, n: int, rng: np.random.Generator, *, span: float = 0.12) -> np.ndarray:
+    """n admissible random motor configurations, uniform in [-span, span]^3 m (candidates)."""
+    out = []
+    while sum(len(o) for o in out) < n:
+        z = rng.uniform(-span, span, (4 * n, 3))
+        out.append(z[admissible(g, z)])
+    return np.concatenate(out)[:n]
+
+
+def held_out_poses(g: Geometry, n: int, rng: np.random.Generator, *, edge: float = 0.100) -> np.ndarray:
+    """Motors (n, 3) m for n random tips in the paper's design cube (edge 100 mm about home)."""
+    from kinematics import inverse
+    home = forward(g, np.zeros(3), check_limits=False).tip
+    z, ok = inverse(g, home + rng.uniform(-edge / 2, edge / 2, (n, 3)), strict=False)
+    return z[ok]
