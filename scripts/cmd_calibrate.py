@@ -62,6 +62,8 @@ def run(args) -> int:
     out["errors"], out["seed"], out["machine"] = args.errors, args.seed, label
     if hasattr(machine, "model_error_m"):
         out["model_error_m"] = machine.model_error_m
+    if hasattr(machine, "perturbation"):  # systematic and random part of every injected source
+        out["perturbation"] = machine.perturbation.to_dict()
     study = None
     if args.machines:
         progress = Progress("calibrate")
