@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "scripts.cmd_simulate",
     "scripts.cmd_budget",
     "scripts.cmd_calibrate",
+    "scripts.cmd_validate",
 ]
 
 

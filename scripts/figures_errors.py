@@ -23,10 +23,11 @@ def _mark_failures(ax, budget, x):
         ax.axvspan(xi - 0.5, xi + 0.5, color="0.85", zorder=0, lw=0)
 
 
-def volumetric_figure(budget, path):
+def volumetric_figure(budget, path, measured=None, measured_label="micro-CMM vs master CMM"):
     """Fig 12: volumetric 3 sigma = 3 sqrt(sx^2 + sy^2 + sz^2) at each point, AM solid and MC
-    unfilled (the paper's hatched micro-CMM-vs-CMM bars need the real machine and are left out).
-    Points where first order fails are shaded and their bars clipped to the axis."""
+    unfilled, and, given ``measured`` (n,) m, the hatched bars of the micro-CMM's error against
+    the master CMM (from the virtual machine: ``tetracmm validate``). Points where first
+    order fails are shaded and their bars clipped to the axis."""
     am, mc = budget.am.volumetric_3sigma, budget.mc.volumetric_3sigma
     ok = budget.comparison.first_order_ok
     unit, sc = _scale(am[ok] if np.any(ok) else am)
@@ -38,13 +39,22 @@ def volumetric_figure(budget, path):
     m = np.where(np.isfinite(mc), mc * sc, np.nan)
     if top is not None:
         a, m = np.minimum(a, top), np.minimum(m, top)
-    ax.bar(x - 0.2, a, 0.4, color="tab:blue", label="AM (Eq 10)")
-    ax.bar(x + 0.2, m, 0.4, facecolor="none", edgecolor="k", label=f"MC ({budget.mc.trials} trials)")
+    if measured is None:
+        ax.bar(x - 0.2, a, 0.4, color="tab:blue", label="AM (Eq 10)")
+        ax.bar(x + 0.2, m, 0.4, facecolor="none", edgecolor="k", label=f"MC ({budget.mc.trials} trials)")
+    else:
+        e = np.asarray(measured, float) * sc
+        if top is not None:
+            top = max(top, 1.1 * np.nanmax(e))
+        ax.bar(x - 0.27, e, 0.27, facecolor="white", edgecolor="k", hatch="////", label=measured_label)
+        ax.bar(x, a, 0.27, color="tab:blue", label="AM 3σ (Eq 10)")
+        ax.bar(x + 0.27, m, 0.27, facecolor="none", edgecolor="k", label=f"MC 3σ ({budget.mc.trials} trials)")
     if top is not None:
         ax.set_ylim(0, top)
     ax.set_xticks(x)
-    ax.set(xlabel="measuring point", ylabel=f"volumetric 3σ ({unit})",
-           title=f"Fig 12: volumetric error, AM vs MC — {budget.values} values, {budget.mode} mode"
+    what = "AM vs MC" if measured is None else "micro-CMM vs AM vs MC"
+    ax.set(xlabel="measuring point", ylabel=f"volumetric error, 3σ ({unit})",
+           title=f"Fig 12: volumetric error, {what} — {budget.values} values, {budget.mode} mode"
            + (" (shaded: first order fails)" if np.any(~ok) else ""))
     ax.legend(loc="upper right", fontsize=8)
     return save(fig, path)

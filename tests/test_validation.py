@@ -1,0 +1,103 @@
+"""The validation (issue 5): the simulator checks the analytic model, and the checks can fail."""
+
+import json
+
+import numpy as np
+import pytest
+
+from errors import jacobian
+from kinematics import measuring_points
+from scripts.cli import main
+from sim.ensemble import ensemble_check, ratio_interval
+from sim.validation import column_check
+
+
+@pytest.fixture(scope="module")
+def points(geometry):
+    return measuring_points(geometry)
+
+
+def test_every_column_agrees_with_the_physics(geometry, points):
+    check = column_check(geometry, points)
+    assert check.passed
+    for mode in ("encoder", "paper"):
+        assert set(check.worst[mode]) == set(check.notes) and len(check.notes) == 15
+    # the analytic zero columns: etheta in encoder mode, the computed heights in paper mode
+    assert check.zero_column["encoder"]["etheta"] and check.worst["encoder"]["etheta"] <= 1e-12
+    assert check.zero_column["paper"]["z_a"] and check.zero_column["paper"]["z_c"]
+    assert max(v for k, v in check.worst["encoder"].items() if k != "etheta") <= 1e-3
+    # the cosine error is not a common length error in the physics: the report says so
+    assert check.assumption_gap["encoder"]["ecos"] > 0.05 > check.assumption_gap["encoder"]["eab"]
+
+
+def test_a_wrong_jacobian_column_fails_the_check(geometry, points):
+    def wrong(state, mode="encoder"):
+        j = jacobian(state, mode=mode).copy()
+        j[..., 10] *= 1.05  # l_b 5 % too large
+        return j
+
+    check = column_check(geometry, points[:6], modes=("encoder",), jacobian_fn=wrong)
+    assert not check.passed
+    failed = [p for p, ok in check.passed_by_parameter["encoder"].items() if not ok]
+    assert failed == ["l_b", "ecos", "eab"]  # the two common length errors act through l_b too
+    assert check.worst["encoder"]["l_b"] == pytest.approx(0.05 / 1.05, rel=0.01)
+
+
+def test_ratio_interval_covers_at_its_level():
+    rng = np.random.default_rng(7)
+    m, trials = 40, 4000
+    s = rng.normal(size=(trials, m)).std(axis=1, ddof=1)  # true ratio 1
+    ci = ratio_interval(s, m, 0.9)
+    covered = np.mean((ci[:, 0] <= 1) & (ci[:, 1] >= 1))
+    assert abs(covered - 0.9) < 3 * np.sqrt(0.9 * 0.1 / trials)
+
+
+def test_small_ensembles_agree_or_name_the_missing_physics(geometry, points):
+    design = ensemble_check(geometry, points[:5], table="design", machines=40, seed=3, mc_trials=2000)
+    assert design.contains_one and design.passed
+    width = design.ci_simultaneous[..., 1] - design.ci_simultaneous[..., 0]
+    assert np.all(width > 0.4)  # 40 machines: a wide interval, honestly reported
+    actual = ensemble_check(geometry, points[:5], table="actual", machines=120, seed=3, mc_trials=2000)
+    assert actual.passed
+    if not actual.contains_one:
+        assert actual.explained_by == "eb" and actual.am_change < -0.05
+
+
+def test_reduced_validate_runs_and_passes(tmp_path, capsys):
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    rr.set_strict_mode(True)
+    out = tmp_path / "val"
+    code = main(["validate", "--out", str(out), "--machines", "30", "--points", "6",
+                 "--configurations", "40", "--mc", "2000", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert code == 0 and data["passed"] is True
+    for key in ("passed", "nominal_max_error_m", "columns", "ensemble", "points30"):
+        assert key in data
+    assert data["nominal_max_error_m"] <= 1e-9
+    assert set(data["columns"]) >= {"x_a", "l_c", "ecos", "eab", "etheta"}
+    assert len(data["ensemble"]) == 6 and np.shape(data["ensemble"][0]["ci99"]) == (3, 2)
+    assert len(data["points30"]) == 6
+    for p in data["points30"]:
+        assert set(p) >= {"error_vs_master_m", "am_3sigma_m", "mc_3sigma_m"}
+    for name in ("report.md", "validation.json", "validation.rrd", "fig10_workspace.png",
+                 "fig12_errors.png", "fig13_am_vs_mc.png"):
+        assert (out / name).stat().st_size > 0, name
+    report = (out / "report.md").read_text()
+    assert "PASSED" in report and "fig12_errors.png" in report
+    summary = RrdReader(str(out / "validation.rrd")).store().summary()
+    for entity in ("/world/probe/ellipsoid", "/points30_x1000/am_3sigma", "/validation/points30/error_vs_master_m",
+                   "/metrics/constraint_residual_m", "/world/machine/frame"):
+        assert entity in summary, entity
+    # the per-point scalars are float64 and exactly what the JSON says
+    reader = RrdReader(str(out / "validation.rrd"))
+    chunks = list(reader.store().stream().filter(content="/validation/points30/error_vs_master_m",
+                                                 components="Scalars:scalars"))
+    values = [v for c in chunks for row in c.to_record_batch().column("Scalars:scalars").to_pylist() for v in row]
+    assert values == [p["error_vs_master_m"] for p in data["points30"]]
+
+
+def test_validate_rejects_bad_arguments(capsys):
+    assert main(["validate", "--machines", "3"]) == 2
+    assert "--machines" in capsys.readouterr().err
