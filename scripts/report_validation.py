@@ -105,7 +105,7 @@ def render_report(v, figures: dict) -> str:
     if gaps:
         out += ["", "The analytic model treats the cosine and Abbé errors as one common length error. Against the "
                 "physics with the injected size: "
-                + "; ".join(f"{k} differs by up to {100 * g:.1f} %" for k, g in gaps.items())
+                + "; ".join(f"{k} differs by up to {100 * g:.2g} %" for k, g in gaps.items())
                 + " (a cosine error scales with each laser's reading, so it is not common; the Abbé error "
                 "offset × tan(angle) is).", ""]
     out += ["## 3. Ensembles of virtual machines", ""]
