@@ -36,6 +36,9 @@ from kinematics import Geometry, forward
 from kinematics.exceptions import TetracmmError
 from kinematics.mechanism import limit_violations, singular_margin
 
+from .master_cmm import MasterCMM
+from .seeding import independent_seeds
+
 __all__ = ["CalibrationInputError", "Readings", "TruthMachine", "KinematicMachine", "SimMachine",
            "pose_pool", "held_out_poses", "admissible", "BALL_O_HEIGHT", "BRACKET_OFFSET", "RUNNER_OFFSET"]
 
@@ -104,7 +107,8 @@ class KinematicMachine:
         Systematic: pivot x, y by sqrt(es^2 + eb^2)/3, z by es/3; path slopes so the path's x
         and y deviate by eb/3 over the half stroke; dead distances by ed/(3 sqrt 2); leg angles
         by etheta/(3 l_home). Random: lasers ed/(3 sqrt 2) (ed's variance split evenly between
-        bias and noise), encoders em/3, master CMM accuracy/3. ``noise_scale`` multiplies the
+        bias and noise), encoders em/3, master CMM accuracy/(3 sqrt 3) per coordinate
+        (:class:`sim.master_cmm.MasterCMM`). ``noise_scale`` multiplies the
         random sensor parts.
         """
         t = nominal.error_table(table)
@@ -117,7 +121,7 @@ class KinematicMachine:
         l_home = forward(nominal, np.zeros(3), check_limits=False).lengths.mean()
         v[18:21] += rng.normal(0, t.etheta / 3 / l_home, 3)
         truth = geometry_from_vector(nominal, v).with_changes(name=f"{nominal.name} (truth)")
-        return cls(nominal, truth, sigma_cmm=nominal.master_cmm_accuracy / 3,
+        return cls(nominal, truth, sigma_cmm=MasterCMM.for_geometry(nominal).sigma,
                    sigma_laser=noise_scale * t.ed / (3 * np.sqrt(2)), sigma_encoder=noise_scale * t.em / 3,
                    rng=rng)
 
@@ -148,8 +152,9 @@ class SimMachine:
     """The MuJoCo virtual machine (:class:`sim.machine.VirtualMachine`) behind the TruthMachine interface.
 
     The sensors and the true tip and pivots come from the quasi-static runs of the perturbed
-    model (``random=noise`` draws the perturbation's random parts); the master CMM (``cmm``,
-    ``sigma_cmm`` = accuracy/3 per coordinate) and the reference balls m_i, s_i (the rigid
+    model (``random=noise`` draws the perturbation's random parts); the master CMM (``cmm``:
+    :class:`sim.master_cmm.MasterCMM`, volumetric 3 sigma = the accuracy) and the reference
+    balls m_i, s_i (the rigid
     offsets of this module, s_i turned with the frame's rotation as seen from the true tip
     and pivots) are added here. ``sigma_laser`` and ``sigma_encoder`` are the random parts the
     perturbation records for ed and em (rms over the legs).
@@ -161,7 +166,8 @@ class SimMachine:
         self.nominal, self.perturbation = nominal, perturbation
         self.vm = VirtualMachine(nominal, perturbation, seed=seed)
         self.rng = np.random.default_rng(seed + 1) if rng is None else rng
-        self.sigma_cmm = nominal.master_cmm_accuracy / 3
+        self.master = MasterCMM.for_geometry(nominal, seed=int(self.rng.integers(2**31)))
+        self.sigma_cmm = self.master.sigma
 
         def rms(source, key):
             v = [float(np.ravel(i.random[key])[0]) for i in perturbation.injections if i.source == source]
@@ -181,8 +187,10 @@ class SimMachine:
         """A machine with :meth:`sim.perturb.Perturbation.draw` of ``table`` (seed from ``rng``)."""
         from .perturb import Perturbation
 
-        seed = int(rng.integers(2 ** 31))
-        return cls(nominal, Perturbation.draw(nominal, table, seed=seed, **kw), seed=seed, rng=rng)
+        # the draw and the sensors' noise get independent streams (one seed for both would
+        # repeat the drawn biases as the first noise values)
+        draw_seed, noise_seed = independent_seeds(int(rng.integers(2 ** 31)), 2)
+        return cls(nominal, Perturbation.draw(nominal, table, seed=draw_seed, **kw), seed=noise_seed, rng=rng)
 
     def run(self, motors, *, noise: bool = True) -> Readings:
         q = self.vm.measure(np.atleast_2d(motors), random=noise)
@@ -196,8 +204,7 @@ class SimMachine:
                         balls_m=q.pivots_true + self._bracket, balls_s=balls_s, leg_axes=axes)
 
     def cmm(self, points) -> np.ndarray:
-        p = np.asarray(points, dtype=float)
-        return p + self.rng.normal(0, self.sigma_cmm, p.shape)
+        return self.master.measure(points)
 
     def truth_vector(self, poses: int = 300) -> np.ndarray:
         """The 21 parameters that best describe this machine: a noise-free calibration (with the
