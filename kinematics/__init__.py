@@ -13,7 +13,8 @@ from .mechanism import (Pose, forward, home_leg_directions, home_pose, inverse, 
                         motor_jacobian, singular_margin)
 from .trilateration import (trilaterate, trilaterate_eqs7to9, trilaterate_plain,
                             trilateration_jacobians)
-from .workspace import Workspace, compute_workspace, largest_cube, measuring_points, reachable
+from .workspace import (Workspace, compute_workspace, largest_cube, measuring_points, random_configurations,
+                        reachable)
 
 __all__ = [
     "ConfigError", "NoIntersection", "OutOfWorkspace", "SingularConfiguration", "TetracmmError",
@@ -23,5 +24,5 @@ __all__ = [
     "Pose", "forward", "home_leg_directions", "home_pose", "inverse", "limit_violations",
     "motor_jacobian", "singular_margin",
     "trilaterate", "trilaterate_eqs7to9", "trilaterate_plain", "trilateration_jacobians",
-    "Workspace", "compute_workspace", "largest_cube", "measuring_points", "reachable",
+    "Workspace", "compute_workspace", "largest_cube", "measuring_points", "random_configurations", "reachable",
 ]

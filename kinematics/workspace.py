@@ -23,7 +23,8 @@ from .mechanism import forward, home_pose, inverse, limit_violations, singular_m
 
 _FACE_OFFSETS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
 
-__all__ = ["Workspace", "compute_workspace", "reachable", "measuring_points", "largest_cube"]
+__all__ = ["Workspace", "compute_workspace", "reachable", "measuring_points", "largest_cube",
+           "random_configurations"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -105,6 +106,30 @@ def reachable(geometry: Geometry, tips, *, initial=None):
         rejected["singularity"] = ~(singular_margin(geometry, pose) > 0) & found
     ok = ~np.any(np.stack(list(rejected.values())), axis=0)
     return ok, motors, rejected
+
+
+def random_configurations(geometry: Geometry, rng: np.random.Generator, n: int, *, span: float | None = None,
+                          max_tilt: float | None = None, min_singular_margin: float | None = None) -> np.ndarray:
+    """``n`` random motor configurations (n, 3) m that break no limit of the machine.
+
+    Drawn uniformly in the motor stroke (or in [-span, span]^3 m) in batches of 4 n and kept
+    where :func:`~kinematics.mechanism.limit_violations` finds nothing, the joint tilt is at
+    most ``max_tilt`` rad and, if given, :func:`~kinematics.mechanism.singular_margin` exceeds
+    ``min_singular_margin``.
+    """
+    lo, hi = geometry.motor_stroke if span is None else (-span, span)
+    out = []
+    while sum(len(o) for o in out) < n:
+        z = rng.uniform(lo, hi, size=(4 * n, 3))
+        pose = forward(geometry, z, strict=False, check_limits=False)
+        keep = ~np.any(np.stack(list(limit_violations(geometry, pose).values())), axis=0)
+        if max_tilt is not None:
+            keep &= pose.tilt.max(-1) <= max_tilt
+        if min_singular_margin is not None:
+            with np.errstate(invalid="ignore"):
+                keep &= singular_margin(geometry, pose) > min_singular_margin
+        out.append(z[keep])
+    return np.concatenate(out)[:n]
 
 
 def _motor_box(geometry, n=15):

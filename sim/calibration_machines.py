@@ -32,7 +32,7 @@ from typing import Protocol
 import numpy as np
 
 from errors.identification import CalibrationData, calibrate, geometry_from_vector, geometry_vector
-from kinematics import Geometry, forward
+from kinematics import Geometry, forward, random_configurations
 from kinematics.exceptions import TetracmmError
 from kinematics.mechanism import limit_violations, singular_margin
 
@@ -229,11 +229,7 @@ def admissible(g: Geometry, z, margin=0.2):
 
 def pose_pool(g: Geometry, n: int, rng: np.random.Generator, *, span: float = 0.12) -> np.ndarray:
     """n admissible random motor configurations, uniform in [-span, span]^3 m (candidates)."""
-    out = []
-    while sum(len(o) for o in out) < n:
-        z = rng.uniform(-span, span, (4 * n, 3))
-        out.append(z[admissible(g, z)])
-    return np.concatenate(out)[:n]
+    return random_configurations(g, rng, n, span=span, min_singular_margin=0.2)
 
 
 def held_out_poses(g: Geometry, n: int, rng: np.random.Generator, *, edge: float = 0.100) -> np.ndarray:

@@ -40,19 +40,9 @@ EXPLICIT = [
 ]
 
 
-def _random_motors(g, rng, n):
-    out = []
-    while sum(len(o) for o in out) < n:
-        z = rng.uniform(*g.motor_stroke, size=(4 * n, 3))
-        pose = kin.forward(g, z, strict=False, check_limits=False)
-        bad = np.any(np.stack(list(kin.limit_violations(g, pose).values())), axis=0)
-        out.append(z[~bad])
-    return np.concatenate(out)[:n]
-
-
 def quasi_static_agreement(g, n: int = 1000, seed: int = 0) -> dict:
     """Max |MuJoCo tip - forward|, max |estimate - true tip|, max residual over ``n`` configurations."""
-    z = _random_motors(g, np.random.default_rng(seed), n)
+    z = kin.random_configurations(g, np.random.default_rng(seed), n)
     vm = VirtualMachine(g)
     t = time.perf_counter()
     q = vm.measure(z)

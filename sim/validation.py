@@ -75,19 +75,12 @@ def nominal_agreement(geometry: Geometry, *, configurations: int = 200, seed: in
     length off by r, every leg angle by 2 r / l_min, through the analytic Jacobian), in both
     modes (the paper mode where its gain is below :data:`PAPER_GAIN_LIMIT`).
     """
-    from kinematics import forward, limit_violations
+    from kinematics import random_configurations
 
     from .dynamics import run_trajectory
     from .trajectories import build
 
-    rng = np.random.default_rng(seed)
-    motors = []
-    while sum(len(m) for m in motors) < configurations:
-        z = rng.uniform(*geometry.motor_stroke, size=(4 * configurations, 3))
-        pose = forward(geometry, z, strict=False, check_limits=False)
-        bad = np.any(np.stack(list(limit_violations(geometry, pose).values())), axis=0)
-        motors.append(z[~bad])
-    motors = np.concatenate(motors)[:configurations]
+    motors = random_configurations(geometry, np.random.default_rng(seed), configurations)
     vm = VirtualMachine(geometry)
     qs = vm.measure(motors, random=False)
     if progress is not None:

@@ -16,13 +16,6 @@ def rng():
 
 def random_motors(geometry, rng, n, max_tilt_deg=29.0):
     """n random motor configurations across the workspace (all limits respected)."""
-    from kinematics import forward, limit_violations
+    from kinematics import random_configurations
 
-    out = []
-    while sum(len(o) for o in out) < n:
-        z = rng.uniform(*geometry.motor_stroke, size=(4 * n, 3))
-        pose = forward(geometry, z, strict=False, check_limits=False)
-        bad = np.any(np.stack(list(limit_violations(geometry, pose).values())), axis=0)
-        bad |= pose.tilt.max(-1) > np.radians(max_tilt_deg)
-        out.append(z[~bad])
-    return np.concatenate(out)[:n]
+    return random_configurations(geometry, rng, n, max_tilt=np.radians(max_tilt_deg))
