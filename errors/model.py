@@ -21,7 +21,7 @@ estimates; ``dx = 0`` gives back the nominal tip exactly (to rounding).
 
 The functions work on any batch shape that broadcasts against the state's; real input uses
 the fast :func:`kinematics.trilaterate`, complex input (complex-step derivatives in the
-tests) a complex-safe copy of the same closed form whose branch choices use real parts.
+tests) :func:`kinematics.trilaterate_plain`, the same closed form, complex-safe.
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ import dataclasses
 
 import numpy as np
 
-from kinematics import Geometry, forward, inverse, trilaterate
+from kinematics import Geometry, forward, inverse, trilaterate, trilaterate_plain
+from kinematics.geometry import readonly
 from kinematics.measuring import leg_index
 
 from .parameters import N_PARAMETERS, InputError
@@ -40,12 +41,6 @@ __all__ = ["NominalState", "measured_tip", "MODES", "PAIR_OF"]
 MODES = ("encoder", "paper")
 #: index into ``leg_angles`` (pairs (a,b), (b,c), (c,a)) of the angle between legs i and j
 PAIR_OF = {(0, 1): 0, (1, 0): 0, (1, 2): 1, (2, 1): 1, (2, 0): 2, (0, 2): 2}
-
-
-def _ro(a):
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -69,7 +64,7 @@ class NominalState:
 
     def __post_init__(self):
         for f in ("tip", "motors", "pivots", "lengths"):
-            object.__setattr__(self, f, _ro(getattr(self, f)))
+            object.__setattr__(self, f, readonly(getattr(self, f)))
 
     @property
     def shape(self) -> tuple:
@@ -123,24 +118,6 @@ def _check_mode(mode, reference):
         raise InputError(str(exc)) from None
 
 
-def _trilaterate_generic(p, l):
-    """Closed-form trilateration (as :func:`kinematics.trilaterate_plain`) for complex input:
-    the apex-below sign is taken from the real part of the pivot plane's normal."""
-    a, b, c = p[..., 0, :], p[..., 1, :], p[..., 2, :]
-    e, f = b - a, c - a
-    n = np.stack([e[..., 1] * f[..., 2] - e[..., 2] * f[..., 1],
-                  e[..., 2] * f[..., 0] - e[..., 0] * f[..., 2],
-                  e[..., 0] * f[..., 1] - e[..., 1] * f[..., 0]], axis=-1)
-    nn = np.sum(n * n, -1)
-    ee, ff, ef = np.sum(e * e, -1), np.sum(f * f, -1), np.sum(e * f, -1)
-    k1 = 0.5 * (ee + l[..., 0] ** 2 - l[..., 1] ** 2)
-    k2 = 0.5 * (ff + l[..., 0] ** 2 - l[..., 2] ** 2)
-    s = (k1 * ff - k2 * ef) / nn
-    t = (k2 * ee - k1 * ef) / nn
-    h = -np.sign(n[..., 2].real) * np.sqrt((l[..., 0] ** 2 - (s * k1 + t * k2)) / nn)
-    return a + s[..., None] * e + t[..., None] * f + h[..., None] * n
-
-
 def measured_tip(state: NominalState, dx, *, mode: str = "encoder", reference="b"):
     """The measuring model F with deviations ``dx`` of the 15 parameters.
 
@@ -174,7 +151,7 @@ def measured_tip(state: NominalState, dx, *, mode: str = "encoder", reference="b
     else:
         pivots, ok_h = _paper_pivots(state, dp, lengths, d[..., 14], r)
     if cplx:
-        tip = _trilaterate_generic(pivots, lengths)
+        tip = trilaterate_plain(pivots, lengths)
         return tip, np.ones(tip.shape[:-1], bool) & ok_h
     batch = np.broadcast_shapes(pivots.shape[:-2], lengths.shape[:-1])
     tip, ok = trilaterate(np.broadcast_to(pivots, batch + (3, 3)),

@@ -37,6 +37,8 @@ from typing import Mapping
 
 import numpy as np
 
+from kinematics.geometry import readonly
+
 __all__ = ["PARAMETER_NAMES", "PARAMETER_UNITS", "SOURCE_NAMES", "N_PARAMETERS", "ErrorVector",
            "InputModel", "InputError", "parameter_index"]
 
@@ -99,12 +101,6 @@ class ErrorVector:
         return cls(**dict(zip(PARAMETER_NAMES, vals)))
 
 
-def _readonly(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class InputModel:
     """The input distribution of the 15 parameters (the paper's A_p, Eq 12).
@@ -130,7 +126,7 @@ class InputModel:
     label: str = "custom"
 
     def __post_init__(self):
-        eps = _readonly(self.epsilon)
+        eps = readonly(self.epsilon)
         if eps.shape != (N_PARAMETERS,) or not np.all(np.isfinite(eps)) or np.any(eps < 0):
             raise InputError(f"epsilon must be {N_PARAMETERS} finite values >= 0, got {eps.tolist()}")
         object.__setattr__(self, "epsilon", eps)
@@ -146,12 +142,12 @@ class InputModel:
             raise InputError("correlation matrix is not positive semi-definite")
         if self.distribution == "uniform" and not np.allclose(r, np.eye(N_PARAMETERS)):
             raise InputError("correlated inputs are supported for the normal distribution only")
-        object.__setattr__(self, "correlation", _readonly(r))
+        object.__setattr__(self, "correlation", readonly(r))
         src = self.source_epsilon
         if src is None:  # every parameter its own source
             src = {n: np.where(np.arange(N_PARAMETERS) == k, eps, 0.0)
                    for k, n in enumerate(PARAMETER_NAMES)}
-        src = {k: _readonly(v) for k, v in src.items()}
+        src = {k: readonly(v) for k, v in src.items()}
         total = sum(v**2 for v in src.values())
         if not np.allclose(total, eps**2, rtol=1e-9, atol=0):
             raise InputError("source_epsilon squares must add up to epsilon**2 per parameter")

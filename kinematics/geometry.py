@@ -28,6 +28,7 @@ __all__ = [
     "symmetric_leg_directions",
     "frame_leg_directions",
     "LEGS",
+    "readonly",
 ]
 
 LEGS = ("a", "b", "c")
@@ -80,7 +81,8 @@ _TABLE_KEYS = {
 _DISTRIBUTIONS = ("normal", "uniform")
 
 
-def _readonly(a) -> np.ndarray:
+def readonly(a) -> np.ndarray:
+    """A float copy of ``a`` that cannot be written (the arrays of the frozen dataclasses)."""
     a = np.array(a, dtype=float)
     a.setflags(write=False)
     return a
@@ -128,7 +130,7 @@ class Geometry:
     def __post_init__(self):
         for f in ("leg_angles", "pivot_home", "motor_direction", "motor_stroke",
                   "leg_length_limits", "dead_distance", "dead_distance_sigma"):
-            object.__setattr__(self, f, _readonly(getattr(self, f)))
+            object.__setattr__(self, f, readonly(getattr(self, f)))
         _check_shape("frame.leg_angles_deg", self.leg_angles, (3,))
         _check_shape("pivots.home_m", self.pivot_home, (3, 3))
         _check_shape("pivots.motor_direction", self.motor_direction, (3, 3))
@@ -152,7 +154,7 @@ class Geometry:
     @functools.cached_property
     def leg_directions(self) -> np.ndarray:
         """Unit leg vectors (apex to pivot) in the frame's body coordinates, rows a, b, c."""
-        return _readonly(frame_leg_directions(self.leg_angles))
+        return readonly(frame_leg_directions(self.leg_angles))
 
     def error_table(self, name: str) -> ErrorSources:
         """Table 1 column ``"design"`` or ``"actual"``."""

@@ -209,20 +209,22 @@ def trilaterate(pivots, lengths, *, strict: bool = True):
 def trilaterate_plain(pivots, lengths):
     """The same closed form written plainly (whole-array numpy, no chunks, no checks).
 
-    The reference for tests and the baseline of ``tetracmm bench``.
+    The reference for tests, the baseline of ``tetracmm bench``, and the complex-safe form for
+    complex-step derivatives (the apex-below sign is taken from the real part of the normal).
     """
-    p = np.asarray(pivots, dtype=float)
-    l = np.asarray(lengths, dtype=float)
+    p, l = np.asarray(pivots), np.asarray(lengths)
     a, b, c = p[..., 0, :], p[..., 1, :], p[..., 2, :]
     e, f = b - a, c - a
-    n = np.cross(e, f)
+    n = np.stack([e[..., 1] * f[..., 2] - e[..., 2] * f[..., 1],
+                  e[..., 2] * f[..., 0] - e[..., 0] * f[..., 2],
+                  e[..., 0] * f[..., 1] - e[..., 1] * f[..., 0]], axis=-1)
     nn = np.sum(n * n, -1)
     ee, ff, ef = np.sum(e * e, -1), np.sum(f * f, -1), np.sum(e * f, -1)
     k1 = 0.5 * (ee + l[..., 0] ** 2 - l[..., 1] ** 2)
     k2 = 0.5 * (ff + l[..., 0] ** 2 - l[..., 2] ** 2)
     s = (k1 * ff - k2 * ef) / nn
     t = (k2 * ee - k1 * ef) / nn
-    h = -np.sign(n[..., 2]) * np.sqrt((l[..., 0] ** 2 - (s * k1 + t * k2)) / nn)
+    h = -np.sign(n[..., 2].real) * np.sqrt((l[..., 0] ** 2 - (s * k1 + t * k2)) / nn)
     return a + s[..., None] * e + t[..., None] * f + h[..., None] * n
 
 
