@@ -76,7 +76,7 @@ def bench_analytic_map(g, repeat: int, n: int = 100_000, fraction: int = 200):
     t_loop = best_time(loop, max(1, min(repeat, 2))) * fraction
     return [(f"AM map at {len(z)} points", len(z), best_time(fast, repeat), t_loop,
              f"per-point loop (1/{fraction}, scaled)"),
-            (f"AM map incl. forward kinematics", len(z), best_time(with_state, repeat), t_loop,
+            ("AM map incl. forward kinematics", len(z), best_time(with_state, repeat), t_loop,
              f"per-point loop (1/{fraction}, scaled)")]
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import bench_errors
+from . import bench_errors, bench_sim
 from .common import best_time, dump_json
 
 __all__ = ["register", "SECTIONS", "best_time"]
@@ -27,7 +27,7 @@ def bench_trilateration(g, repeat: int, n: int = 1_000_000):
     return [("trilaterate (closed form, Eqs 7-9)", n, fast, plain, "plain numpy")]
 
 
-SECTIONS = [bench_trilateration, *bench_errors.SECTIONS]
+SECTIONS = [bench_trilateration, *bench_errors.SECTIONS, *bench_sim.SECTIONS]
 
 
 def register(sub) -> None:

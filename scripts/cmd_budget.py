@@ -125,7 +125,7 @@ def _print(b) -> None:
         print(f"first order FAILS at {int((~ok).sum())} points:")
         for k in np.flatnonzero(~ok):
             print(f"  point {b.indices[k]:2d}: " + "; ".join(c.reasons[k]))
-    print(f"GUM S1 §8 validation (n_dig = 2): " + ", ".join(
+    print("GUM S1 §8 validation (n_dig = 2): " + ", ".join(
         f"{s} {int(np.sum(c.s1_status == s))}" for s in ("validated", "inconclusive", "not validated"))
         + ("" if mc.blocks > 1 else "  (a fixed 10^4 run is too noisy to decide at n_dig = 2: use --adaptive)"))
     sig = b.significance

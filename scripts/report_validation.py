@@ -3,8 +3,6 @@ per check, the settings and seed. Formatting only: the numbers come from :mod:`s
 
 from __future__ import annotations
 
-import numpy as np
-
 __all__ = ["render_report", "headline_table"]
 
 _UNITS = {"m": 1.0, "mm": 1e3, "um": 1e6, "nm": 1e9}

@@ -7,8 +7,7 @@ import pytest
 
 import kinematics as kin
 from scripts.cli import main
-from sim import (ModelSettings, SimulationWarning, VirtualMachine, build_trajectory, run_trajectory,
-                 write_rrd)
+from sim import ModelSettings, SimulationWarning, VirtualMachine, build_trajectory, run_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -19,9 +18,7 @@ def line_run():
     return g, vm, run_trajectory(vm, build_trajectory("line", g, 0.01, vm.model.opt.timestep))
 
 
-def test_dynamic_run_at_10mm_s_keeps_the_loops_closed(line_run, tmp_path):
-    import time
-
+def test_dynamic_run_at_10mm_s_keeps_the_loops_closed(line_run):
     g, vm, run = line_run
     assert run.steps == len(run.trajectory.times) > 20000
     assert np.all(np.isfinite(run.residual))
@@ -32,13 +29,7 @@ def test_dynamic_run_at_10mm_s_keeps_the_loops_closed(line_run, tmp_path):
     # the servos sag and lag: dynamic truth is not the plan (tens of um)
     lag = np.linalg.norm(run.tip_true - run.trajectory.tips, axis=-1).max()
     assert 1e-6 < lag < 1e-3
-    import rerun  # noqa: F401  (one-off imports are start-up, not the run: as in `simulate`)
-    import trimesh  # noqa: F401
-
-    t = time.perf_counter()
-    write_rrd(tmp_path / "line.rrd", run, vm, g)
-    wall = run.wall_seconds + time.perf_counter() - t
-    assert run.sim_seconds / wall >= 20.0  # measured 35-60x on 2 cores
+    # its speed (simulated seconds per wall second, with the log) is measured by `tetracmm bench`
 
 
 @pytest.mark.parametrize("name", ["circle", "raster", "points30"])
