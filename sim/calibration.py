@@ -24,14 +24,13 @@ from errors.identification import (PARAMETER_NAMES, CalibrationData, Calibration
                                    geometry_vector, predicted_tip_covariance, select_poses)
 from kinematics import Geometry, measure, trilateration_jacobians
 
-from .calibration_machines import (BALL_O_HEIGHT, BRACKET_OFFSET, RUNNER_OFFSET, CalibrationInputError,
+from .calibration_machines import (CalibrationInputError,
                                    KinematicMachine, Readings, SimMachine, TruthMachine, admissible,
                                    held_out_poses, pose_pool)
 
 __all__ = ["CalibrationInputError", "Readings", "TruthMachine", "KinematicMachine", "SimMachine", "PaperResult",
            "paper_procedure", "full_calibration", "evaluate", "Evaluation", "pose_pool",
-           "held_out_poses", "noise_floor", "predicted_rms", "BALL_O_HEIGHT", "BRACKET_OFFSET",
-           "RUNNER_OFFSET", "PARAMETER_NAMES", "Calibration"]
+           "held_out_poses", "noise_floor", "predicted_rms", "PARAMETER_NAMES", "Calibration"]
 
 # ---- the paper's procedure ------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True, eq=False)

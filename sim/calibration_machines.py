@@ -10,15 +10,18 @@ points with its noise.
 * :class:`SimMachine`: the MuJoCo virtual machine (:class:`sim.machine.VirtualMachine`) with a
   :class:`sim.perturb.Perturbation`.
 
-Reference balls (a documented rigid model; the paper gives no dimensions):
+Reference balls: those of the MJCF (:mod:`sim.mjcf`, the one description of where they are;
+the paper gives no dimensions):
 
-* ``O`` (§5.3): fixed on the lower frame midway between the motors a and b,
-  :data:`BALL_O_HEIGHT` below the pivots.
-* ``m_i`` (§5.4): on motor i's bracket, which translates with the carriage:
-  ``m_i = p_i(z_i) + M_i``, ``M_i`` = :data:`BRACKET_OFFSET` radially out and down.
-* ``s_i`` (§5.4): on runner block i, which turns with the tetrahedron about the pivot:
-  ``s_i = p_i + R_frame S``, ``S`` = :data:`RUNNER_OFFSET` in the frame's body coordinates
-  (so ``|s_i - p_i|`` is constant and a sphere fit of s_i gives p_i).
+* ``O`` (§5.3): the scene's ``ref_O``, on the base midway between the motors a and b.
+* ``m_i`` (§5.4): geom ``ball_m_i`` on motor i's bracket, which translates with the carriage:
+  ``m_i = p_i(z_i) + M_i`` (:func:`sim.mjcf.ball_m_offsets`).
+* ``s_i`` (§5.4): geom ``ball_s_i`` on runner block i, which turns with the tetrahedron about
+  the pivot: ``s_i = p_i + R_frame S_i`` (:func:`sim.mjcf.ball_s_offsets`, frame body
+  coordinates), so ``|s_i - p_i|`` is constant and a sphere fit of s_i gives p_i.
+
+The MuJoCo machine reads the balls off the simulated model; the stand-in applies the same
+offsets to its kinematic pose.
 
 Also the pose generators: :func:`pose_pool` (calibration candidates) and
 :func:`held_out_poses` (evaluation tips in the paper's 100 mm design cube).
@@ -37,14 +40,11 @@ from kinematics.exceptions import TetracmmError
 from kinematics.mechanism import limit_violations, singular_margin
 
 from .master_cmm import MasterCMM
+from .mjcf import ball_m_offsets, ball_s_offsets, reference_balls
 from .seeding import independent_seeds
 
 __all__ = ["CalibrationInputError", "Readings", "TruthMachine", "KinematicMachine", "SimMachine",
-           "pose_pool", "held_out_poses", "admissible", "BALL_O_HEIGHT", "BRACKET_OFFSET", "RUNNER_OFFSET"]
-
-BALL_O_HEIGHT = 0.40          # m below the home pivots
-BRACKET_OFFSET = (0.040, -0.030)  # m: radially outward, vertical
-RUNNER_OFFSET = np.array([0.0, 0.035, 0.0])  # m in the frame's body coordinates (about the leg)
+           "pose_pool", "held_out_poses", "admissible"]
 
 
 class CalibrationInputError(TetracmmError):
@@ -95,10 +95,9 @@ class KinematicMachine:
                  sigma_encoder: float, rng: np.random.Generator):
         self.nominal, self.truth, self.rng = nominal, truth, rng
         self.sigma_cmm, self.sigma_laser, self.sigma_encoder = sigma_cmm, sigma_laser, sigma_encoder
-        mid = 0.5 * (truth.pivot_home[0] + truth.pivot_home[1])
-        self.ball_o = np.array([mid[0], mid[1], truth.pivot_home[:, 2].mean() - BALL_O_HEIGHT])
-        radial = truth.pivot_home[:, :2] / np.linalg.norm(truth.pivot_home[:, :2], axis=1, keepdims=True)
-        self._bracket = np.column_stack([BRACKET_OFFSET[0] * radial, np.full(3, BRACKET_OFFSET[1])])
+        self.ball_o = reference_balls(nominal)["ref_O"]
+        self._bracket = ball_m_offsets(nominal)
+        self._runner = ball_s_offsets(nominal)
 
     @classmethod
     def draw(cls, nominal: Geometry, table: str, rng: np.random.Generator, *, noise_scale: float = 1.0):
@@ -138,7 +137,7 @@ class KinematicMachine:
         if noise:
             enc = enc + self.rng.normal(0, self.sigma_encoder, enc.shape)
             las = las + self.rng.normal(0, self.sigma_laser, las.shape)
-        balls_s = pose.pivots + np.einsum("nij,j->ni", pose.rotation, RUNNER_OFFSET)[:, None, :]
+        balls_s = pose.pivots + np.einsum("nij,lj->nli", pose.rotation, self._runner)
         axes = (pose.pivots - pose.tip[:, None, :]) / pose.lengths[..., None]
         return Readings(tip=pose.tip, encoders=enc, lasers=las, balls_m=pose.pivots + self._bracket,
                         balls_s=balls_s, leg_axes=axes)
@@ -152,11 +151,10 @@ class SimMachine:
     """The MuJoCo virtual machine (:class:`sim.machine.VirtualMachine`) behind the TruthMachine interface.
 
     The sensors and the true tip and pivots come from the quasi-static runs of the perturbed
-    model (``random=noise`` draws the perturbation's random parts); the master CMM (``cmm``:
-    :class:`sim.master_cmm.MasterCMM`, volumetric 3 sigma = the accuracy) and the reference
-    balls m_i, s_i (the rigid
-    offsets of this module, s_i turned with the frame's rotation as seen from the true tip
-    and pivots) are added here. ``sigma_laser`` and ``sigma_encoder`` are the random parts the
+    model (``random=noise`` draws the perturbation's random parts), and so do the reference
+    balls m_i, s_i (the model's geoms ``ball_m_i``, ``ball_s_i``); the master CMM (``cmm``:
+    :class:`sim.master_cmm.MasterCMM`, volumetric 3 sigma = the accuracy) is added here.
+    ``sigma_laser`` and ``sigma_encoder`` are the random parts the
     perturbation records for ed and em (rms over the legs).
     """
 
@@ -174,12 +172,7 @@ class SimMachine:
             return float(np.sqrt(np.mean(np.square(v)))) if v else 0.0
 
         self.sigma_laser, self.sigma_encoder = rms("ed", "bias"), rms("em", "gap")
-        g = nominal
-        mid = 0.5 * (g.pivot_home[0] + g.pivot_home[1])
-        self.ball_o = np.array([mid[0], mid[1], g.pivot_home[:, 2].mean() - BALL_O_HEIGHT])
-        radial = g.pivot_home[:, :2] / np.linalg.norm(g.pivot_home[:, :2], axis=1, keepdims=True)
-        self._bracket = np.column_stack([BRACKET_OFFSET[0] * radial, np.full(3, BRACKET_OFFSET[1])])
-        self._body = g.leg_directions
+        self.ball_o = reference_balls(nominal)["ref_O"]
         self._truth = None
 
     @classmethod
@@ -196,12 +189,9 @@ class SimMachine:
         q = self.vm.measure(np.atleast_2d(motors), random=noise)
         legs = q.pivots_true - q.tip_true[:, None, :]
         axes = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
-        rot = np.swapaxes(axes, -1, -2) @ np.linalg.inv(self._body.T)  # frame rotation (body -> world)
-        u, _, vt = np.linalg.svd(rot)
-        rot = u @ vt
-        balls_s = q.pivots_true + np.einsum("nij,j->ni", rot, RUNNER_OFFSET)[:, None, :]
+        ball = lambda kind: np.stack([q.balls[f"ball_{kind}_{leg}"] for leg in "abc"], axis=1)  # noqa: E731
         return Readings(tip=q.tip_true, encoders=q.encoders, lasers=q.lasers,
-                        balls_m=q.pivots_true + self._bracket, balls_s=balls_s, leg_axes=axes)
+                        balls_m=ball("m"), balls_s=ball("s"), leg_axes=axes)
 
     def cmm(self, points) -> np.ndarray:
         return self.master.measure(points)

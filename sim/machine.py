@@ -41,6 +41,8 @@ class QuasiStatic:
     pivots_true : (n, 3, 3) m  spherical-joint centres (sites ``pivot_i``)
     residual : (n,) m        largest connect-constraint violation after the projection
     iterations : (n,) int    Newton iterations used
+    balls : {name: (n, 3) m} centres of the machine's reference balls (geoms ``ball_m_i`` on
+                             the motor brackets, ``ball_s_i`` on the runner blocks, §5.4)
     """
 
     motors: np.ndarray
@@ -50,6 +52,7 @@ class QuasiStatic:
     pivots_true: np.ndarray
     residual: np.ndarray
     iterations: np.ndarray
+    balls: dict = dataclasses.field(default_factory=dict)
 
     @property
     def max_residual(self) -> float:
@@ -160,6 +163,7 @@ class VirtualMachine:
         self._tip_sensor = sd("tip")
         self._tip_site = m.site("tip").id
         self._pivot_sites = np.array([m.site(f"pivot_{l}").id for l in LEGS])
+        self._balls = {m.geom(i).name: i for i in range(m.ngeom) if m.geom(i).name.startswith("ball_")}
         # motor coordinate z (pivot height) -> slide position: |direction| of the nominal path
         self._scale = np.linalg.norm(self.geometry.motor_direction, axis=-1)
         self._frames = ("site_pos", "site_quat", "geom_pos", "geom_quat", "body_pos", "body_quat", "jnt_axis")
@@ -278,6 +282,7 @@ class VirtualMachine:
         n = len(z)
         out = {k: np.empty((n, 3)) for k in ("enc", "las", "tip")}
         piv = np.empty((n, 3, 3))
+        balls = {name: np.empty((n, 3)) for name in self._balls}
         res, its = np.empty(n), np.empty(n, dtype=int)
         snapshot = {k: getattr(m, k).copy() for k in self._frames}
         for k in range(n):
@@ -309,11 +314,14 @@ class VirtualMachine:
                                f"(readings {out['las'][k].tolist()})")
             out["tip"][k] = d.sensordata[self._tip_sensor:self._tip_sensor + 3]
             piv[k] = d.site_xpos[self._pivot_sites]
+            for name, gid in self._balls.items():
+                balls[name][k] = d.geom_xpos[gid]
             if draws:
                 for name, arr in snapshot.items():
                     getattr(m, name)[:] = arr
         result = QuasiStatic(motors=z, encoders=out["enc"], lasers=out["las"], tip_true=out["tip"],
-                             pivots_true=piv, residual=res, iterations=its)
+                             pivots_true=piv, residual=res, iterations=its, balls=balls)
         if single:
-            result = QuasiStatic(**{f.name: getattr(result, f.name)[0] for f in dataclasses.fields(result)})
+            result = QuasiStatic(**{f.name: getattr(result, f.name)[0] for f in dataclasses.fields(result)
+                                    if f.name != "balls"}, balls={k: v[0] for k, v in balls.items()})
         return result

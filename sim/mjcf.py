@@ -13,7 +13,8 @@ layout, 12 DOF - 9 constraint rows = the 3 motors)::
     └── frame         free joint; site tip (probe ball centre = apex); body coordinates of
         │             kinematics (origin at the apex, +z up)
         └── leg_i     fixed to the frame, +z along leg i (apex -> pivot); tube and reflector
-            └── runner_i   slide joint slide_i along the leg; sites runner_pivot_i, laser_origin_i
+            └── runner_i   slide joint slide_i along the leg; sites runner_pivot_i, laser_origin_i;
+                           reference ball ball_s_i (carriage_i carries ball_m_i)
 
     equality connect spherical_i: runner_pivot_i == pivot_i (the spherical joint)
     sensor rangefinder laser_i from laser_origin_i down the leg's bore to reflector_i
@@ -36,9 +37,9 @@ import numpy as np
 
 from kinematics import LEGS, Geometry, home_pose, load_geometry
 
-__all__ = ["ModelSettings", "MODEL_DIR", "MACHINE_XML", "SCENE_XML", "LASER_SETBACK",
-           "machine_xml", "scene_xml", "meshes", "generated_files", "write_model",
-           "rotation_to_quat", "quat_z_to"]
+__all__ = ["ModelSettings", "MODEL_DIR", "MACHINE_XML", "SCENE_XML", "LASER_SETBACK", "BALL_RADIUS",
+           "BALL_S_OFFSET", "machine_xml", "scene_xml", "meshes", "generated_files", "write_model",
+           "rotation_to_quat", "quat_to_matrix", "quat_z_to", "ball_m_offsets", "ball_s_offsets", "reference_balls"]
 
 MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "tetracmm"
 MACHINE_XML = MODEL_DIR / "tetracmm.xml"
@@ -58,6 +59,8 @@ RAIL_SIZE = (0.020, 0.040)  # m, radial, tangential
 RAIL_OFFSET = 0.075       # m
 RAIL_MARGIN = 0.060       # m beyond the motor stroke
 BASE_WIDTH, BASE_THICK = 0.060, 0.020
+BALL_RADIUS = 0.005       # m, the reference balls m_i, s_i (and the scene's ref balls)
+BALL_S_OFFSET = 0.035     # m, ball s_i from the pivot on runner i, perpendicular to the leg (runner x)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -230,8 +233,8 @@ def machine_xml(g: Geometry, settings: ModelSettings = ModelSettings()) -> str:
             f'      <geom name="carriage_{leg}" type="mesh" mesh="carriage" pos="{_v(CARRIAGE_OFFSET * rad)}" '
             f'quat="{_v(zq)}"/>',
             f'      <geom name="housing_{leg}" type="sphere" size="0.014"/>',
-            f'      <geom name="ball_m_{leg}" type="sphere" size="0.005" material="ball" '
-            f'pos="{_v((CARRIAGE_OFFSET + CARRIAGE_SIZE[0] / 2 + 0.005) * rad)}"/>',
+            f'      <geom name="ball_m_{leg}" type="sphere" size="{_f(BALL_RADIUS)}" material="ball" '
+            f'pos="{_v(ball_m_offsets(g)[i])}"/>',
             f'      <site name="pivot_{leg}" pos="0 0 0"/>',
             '    </body>',
         ]
@@ -258,6 +261,8 @@ def machine_xml(g: Geometry, settings: ModelSettings = ModelSettings()) -> str:
             f'          <joint name="slide_{leg}" class="runner"/>',
             f'          <geom name="runner_{leg}" class="runner" type="mesh" mesh="runner"/>',
             f'          <site name="runner_pivot_{leg}" pos="0 0 0"/>',
+            f'          <geom name="ball_s_{leg}" type="sphere" size="{_f(BALL_RADIUS)}" material="ball" '
+            f'pos="{_f(BALL_S_OFFSET)} 0 0"/>',
             f'          <site name="laser_origin_{leg}" class="laser" pos="0 0 {_f(-LASER_SETBACK)}" quat="0 1 0 0"/>',
             '        </body>',
             '      </body>',
@@ -281,18 +286,44 @@ def machine_xml(g: Geometry, settings: ModelSettings = ModelSettings()) -> str:
     return "\n".join(out)
 
 
-def scene_xml(g: Geometry) -> str:
-    """The MJCF text of the scene (``scene.xml``): the machine, a floor, a light, reference balls.
+def ball_m_offsets(g: Geometry) -> np.ndarray:
+    """Centres of the balls m_i on the motor brackets relative to the pivots (3, 3) m (§5.4):
+    radially outward of the pivot, on the carriage (they move with the motor)."""
+    return np.stack([(CARRIAGE_OFFSET + CARRIAGE_SIZE[0] / 2 + BALL_RADIUS) * _radial(g, i) for i in range(3)])
 
-    Reference balls (static, for the master CMM): ``ref_O`` midway between base points a and
-    b on the base (the paper's ball O, §5.3) and ``ref_1..3`` on the base under the motors.
-    """
+
+def ball_s_offsets(g: Geometry) -> np.ndarray:
+    """Centres of the balls s_i on the runner blocks relative to the pivots, in the frame's body
+    coordinates (3, 3) m: ``BALL_S_OFFSET`` along runner i's x, so s_i turns with the frame
+    about the pivot (a sphere fit of its positions gives p_i, §5.4)."""
+    return np.stack([quat_to_matrix(quat_z_to(g.leg_directions[i])) @ np.array([BALL_S_OFFSET, 0.0, 0.0])
+                     for i in range(3)])
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """Rotation matrix of a MuJoCo (w, x, y, z) quaternion."""
+    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def reference_balls(g: Geometry) -> dict:
+    """The scene's static reference balls, name -> centre (3,) m: ``ref_O`` midway between base
+    points a and b on the base (the paper's ball O, §5.3) and ``ref_1..3`` under the motors."""
     zb = _base_z(g) + BASE_THICK / 2 + 0.010
-    floor = _base_z(g) - BASE_THICK / 2 - 0.15
     radius = float(np.mean(np.linalg.norm(g.pivot_home[:, :2], axis=1))) + RAIL_OFFSET
     mid_ab = 0.5 * (_radial(g, 0) + _radial(g, 1))
-    balls = [("ref_O", radius * mid_ab / np.linalg.norm(mid_ab))]
-    balls += [(f"ref_{k + 1}", radius * _radial(g, k)) for k in range(3)]
+    balls = {"ref_O": radius * mid_ab / np.linalg.norm(mid_ab)}
+    balls.update({f"ref_{k + 1}": radius * _radial(g, k) for k in range(3)})
+    return {k: np.array([v[0], v[1], zb]) for k, v in balls.items()}
+
+
+def scene_xml(g: Geometry) -> str:
+    """The MJCF text of the scene (``scene.xml``): the machine, a floor, a light, and the
+    reference balls of :func:`reference_balls` (static, for the master CMM)."""
+    floor = _base_z(g) - BASE_THICK / 2 - 0.15
+    balls = list(reference_balls(g).items())
     out = [
         '<!-- tetracmm scene. Generated by sim/mjcf.py; do not edit. -->',
         '<mujoco model="tetracmm scene">',
@@ -314,7 +345,7 @@ def scene_xml(g: Geometry) -> str:
         'contype="0" conaffinity="0"/>',
     ]
     for name, p in balls:
-        out.append(f'    <geom name="{name}" type="sphere" size="0.005" pos="{_v([p[0], p[1], zb])}" '
+        out.append(f'    <geom name="{name}" type="sphere" size="{_f(BALL_RADIUS)}" pos="{_v(p)}" '
                    'material="ball" contype="0" conaffinity="0"/>')
     out += ['  </worldbody>', '</mujoco>', '']
     return "\n".join(out)

@@ -25,16 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .mjcf import quat_to_matrix
+
 __all__ = ["write_rrd", "log_run", "body_meshes", "APPLICATION_ID"]
 
 APPLICATION_ID = "tetracmm"
-
-
-def _quat_mat(q):
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def _geom_mesh(model, gid):
@@ -73,7 +68,7 @@ def body_meshes(model, groups=(0, 1, 2)) -> dict:
             if vf is None:
                 continue
             v, f = vf
-            v = v @ _quat_mat(model.geom_quat[gid]).T + model.geom_pos[gid]
+            v = v @ quat_to_matrix(model.geom_quat[gid]).T + model.geom_pos[gid]
             verts.append(v)
             faces.append(f + n)
             n += len(v)

@@ -81,6 +81,7 @@
           <joint name="slide_a" class="runner"/>
           <geom name="runner_a" class="runner" type="mesh" mesh="runner"/>
           <site name="runner_pivot_a" pos="0 0 0"/>
+          <geom name="ball_s_a" type="sphere" size="0.005" material="ball" pos="0.035 0 0"/>
           <site name="laser_origin_a" class="laser" pos="0 0 -0.04" quat="0 1 0 0"/>
         </body>
       </body>
@@ -92,6 +93,7 @@
           <joint name="slide_b" class="runner"/>
           <geom name="runner_b" class="runner" type="mesh" mesh="runner"/>
           <site name="runner_pivot_b" pos="0 0 0"/>
+          <geom name="ball_s_b" type="sphere" size="0.005" material="ball" pos="0.035 0 0"/>
           <site name="laser_origin_b" class="laser" pos="0 0 -0.04" quat="0 1 0 0"/>
         </body>
       </body>
@@ -103,6 +105,7 @@
           <joint name="slide_c" class="runner"/>
           <geom name="runner_c" class="runner" type="mesh" mesh="runner"/>
           <site name="runner_pivot_c" pos="0 0 0"/>
+          <geom name="ball_s_c" type="sphere" size="0.005" material="ball" pos="0.035 0 0"/>
           <site name="laser_origin_c" class="laser" pos="0 0 -0.04" quat="0 1 0 0"/>
         </body>
       </body>
