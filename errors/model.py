@@ -30,7 +30,7 @@ import dataclasses
 
 import numpy as np
 
-from kinematics import Geometry, forward, inverse, trilaterate, trilaterate_plain
+from kinematics import Geometry, forward, inverse, pivot_heights, trilaterate, trilaterate_plain
 from kinematics.geometry import readonly
 from kinematics.measuring import leg_index
 
@@ -163,31 +163,13 @@ def measured_tip(state: NominalState, dx, *, mode: str = "encoder", reference="b
 
 
 def _paper_pivots(state, dp, lengths, dtheta, r):
-    """Pivots of the paper mode: reference r from its encoder, the others from Eqs (4)-(6)."""
+    """Pivots of the paper mode: reference r from its encoder, the others from Eqs (4)-(6)
+    (:func:`kinematics.pivot_heights` with the parameters' shifts of the motor paths)."""
     g = state.geometry
-    s = g.motor_direction
-    p_r = state.pivots[..., r, :] + dp[..., r, :]
-    batch = np.broadcast_shapes(p_r.shape[:-1], lengths.shape[:-1], np.shape(dtheta))
-    dtype = np.result_type(p_r, lengths, dtheta)
-    pivots = np.empty(batch + (3, 3), dtype=dtype)
-    pivots[..., r, :] = p_r
-    ok = np.ones(batch, bool)
-    for j in (k for k in range(3) if k != r):
-        beta = g.leg_angles[PAIR_OF[(r, j)]] + dtheta
-        lr, lj = lengths[..., r], lengths[..., j]
-        d2 = lr * lr + lj * lj - 2.0 * lr * lj * np.cos(beta)  # Eq (6)
-        shift = dp[..., j, :] * np.array([1.0, 1.0, 0.0])  # x_j, y_j only; z_j is computed
-        h_j = state.pivots[..., j, :] - state.motors[..., j, None] * s[j]  # path through z = 0
-        w = h_j + shift - p_r  # p_j(z) - p_r = w + z s_j
-        a = s[j] @ s[j]
-        bq = np.sum(w * s[j], -1)
-        disc = bq * bq - a * (np.sum(w * w, -1) - d2)  # a^2 dz^2 of Eq (5)
-        good = np.real(disc) >= 0
-        ok &= good
-        with np.errstate(invalid="ignore"):
-            root = np.sqrt(disc if np.iscomplexobj(disc) else np.where(good, disc, np.nan))
-        z_plus, z_minus = (-bq + root) / a, (-bq - root) / a
-        hint = state.motors[..., j]
-        zj = np.where(np.abs(np.real(z_plus) - hint) <= np.abs(np.real(z_minus) - hint), z_plus, z_minus)
-        pivots[..., j, :] = h_j + shift + zj[..., None] * s[j]  # Eq (4)
+    offsets = dp * np.array([1.0, 1.0, 0.0])  # x_j, y_j only for the computed pivots; z_j is computed
+    offsets = np.where((np.arange(3) == r)[:, None], dp, offsets)  # the reference: all of (x, y, z)_r
+    beta = g.leg_angles + np.asarray(dtheta)[..., None]
+    motors, ok = pivot_heights(g, lengths, state.motors[..., r], state.motors, reference=r, leg_angles=beta,
+                               path_offsets=offsets, strict=False)
+    pivots = g.pivot_home + offsets + motors[..., None] * g.motor_direction  # Eq (4) on the paths
     return pivots, ok

@@ -82,7 +82,7 @@ def _pair_angle(leg_angles, i, j):
 
 
 def pivot_heights(geometry: Geometry, lengths, reference_motor, hint, *, reference="b",
-                  leg_angles=None, strict: bool = True):
+                  leg_angles=None, path_offsets=None, strict: bool = True):
     """Motor coordinates of the two other pivots from the lengths and the leg angles, Eqs (4)-(6).
 
     For the reference pivot i and another pivot j: the law of cosines gives their distance
@@ -101,38 +101,43 @@ def pivot_heights(geometry: Geometry, lengths, reference_motor, hint, *, referen
     reference : "a" | "b" | "c"
     leg_angles : (..., 3) rad, optional
         beta of Eq (6); the geometry's frame angles by default.
+    path_offsets : (..., 3, 3) m, optional
+        Shifts of the motor paths' home points ``h_j`` (e.g. pivot errors, per sample).
     strict : bool
         True: raise :class:`NoIntersection` where ``dz^2 < 0``. False: return ``(motors, ok)``.
+
+    Inputs may be complex (complex-step derivatives): the root is then not clamped and the
+    choices (which root, which points fail) follow the real parts.
 
     Returns
     -------
     motors : (..., 3) m
         With ``motors[..., reference] = reference_motor``.
     """
-    l = np.asarray(lengths, dtype=float)
-    zr = np.asarray(reference_motor, dtype=float)
-    hint = np.asarray(hint, dtype=float)
-    beta = geometry.leg_angles if leg_angles is None else np.asarray(leg_angles, dtype=float)
+    l, zr, hint = np.asarray(lengths), np.asarray(reference_motor), np.asarray(hint)
+    beta = geometry.leg_angles if leg_angles is None else np.asarray(leg_angles)
+    home = geometry.pivot_home if path_offsets is None else geometry.pivot_home + np.asarray(path_offsets)
+    cplx = any(np.iscomplexobj(a) for a in (l, zr, beta, home))
     i = leg_index(reference)
-    batch = np.broadcast_shapes(l.shape[:-1], zr.shape, hint.shape[:-1])
-    motors = np.empty(batch + (3,))
+    batch = np.broadcast_shapes(l.shape[:-1], zr.shape, hint.shape[:-1], beta.shape[:-1], home.shape[:-2])
+    motors = np.empty(batch + (3,), dtype=complex if cplx else float)
     motors[..., i] = zr
     ok = np.ones(batch, dtype=bool)
-    p_i = geometry.pivot_home[i] + zr[..., None] * geometry.motor_direction[i]
+    p_i = home[..., i, :] + zr[..., None] * geometry.motor_direction[i]
     for j in (x for x in range(3) if x != i):
         d2 = l[..., i] ** 2 + l[..., j] ** 2 - 2 * l[..., i] * l[..., j] * np.cos(_pair_angle(beta, i, j))
         s = geometry.motor_direction[j]
-        w = geometry.pivot_home[j] - p_i  # p_j(z) - p_i = w + z s
+        w = home[..., j, :] - p_i  # p_j(z) - p_i = w + z s
         a = s @ s
         bq = np.sum(w * s, -1)
         ww = np.sum(w * w, -1)
         disc = bq * bq - a * (ww - d2)  # (dz^2 of Eq 5) * a^2
         # level pivots: dz^2 = 0 exactly, which rounding can leave a few ulps below zero
-        ok &= disc >= -64 * np.finfo(float).eps * (bq * bq + a * (ww + d2))
-        root = np.sqrt(np.maximum(disc, 0.0))
+        ok &= np.real(disc) >= -64 * np.finfo(float).eps * np.real(bq * bq + a * (ww + d2))
+        root = np.sqrt(disc) if cplx else np.sqrt(np.maximum(disc, 0.0))
         z_plus, z_minus = (-bq + root) / a, (-bq - root) / a
-        motors[..., j] = np.where(np.abs(z_plus - hint[..., j]) <= np.abs(z_minus - hint[..., j]),
-                                  z_plus, z_minus)
+        near_plus = np.abs(np.real(z_plus) - np.real(hint[..., j])) <= np.abs(np.real(z_minus) - np.real(hint[..., j]))
+        motors[..., j] = np.where(near_plus, z_plus, z_minus)
     if strict:
         if not np.all(ok):
             raise NoIntersection("Eq (5) has dz^2 < 0: the leg lengths and angles do not fit the motor paths")
