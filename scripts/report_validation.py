@@ -42,7 +42,7 @@ def headline_table(v) -> str:
     for e in v.ensembles:
         r = e.ratio_sim_over_am
         how = "all intervals contain 1" if e.contains_one else (
-            f"explained: {e.explained_by} (AM {100 * e.am_change:+.1f} % without it)" if e.explained_by else
+            f"explained: {e.explained_by}, which makes the AM σ {100 * e.am_change:.1f} % too large" if e.explained_by else
             "not explained")
         rows.append(f"| ensemble, {e.table} values ({e.machines} machines) | σ_sim/σ_AM {r.min():.3f} .. "
                     f"{r.max():.3f} | simultaneous {100 * e.confidence:g} % interval contains 1 | "
@@ -112,7 +112,8 @@ def render_report(v, figures: dict) -> str:
         out += [f"### {e.table} values: {e.machines} machines, seed {e.seed}", "",
                 f"Spread of the simulated estimation error across the machines (σ_sim) over the AM σ and the "
                 f"MC σ, per point and axis; intervals from χ²({e.machines - 1}); simultaneous {100 * e.confidence:g} % "
-                f"intervals (Bonferroni over {r.size}) judge the check.", "",
+                f"intervals (Bonferroni over the {r.size} intervals and the same again for each Table 1 source "
+                f"left out in the diagnosis) judge the check.", "",
                 f"σ_sim/σ_AM: x {r[:, 0].min():.3f}..{r[:, 0].max():.3f}, y {r[:, 1].min():.3f}..{r[:, 1].max():.3f}, "
                 f"z {r[:, 2].min():.3f}..{r[:, 2].max():.3f}; σ_sim/σ_MC {e.ratio_sim_over_mc.min():.3f}.."
                 f"{e.ratio_sim_over_mc.max():.3f}.", ""]
@@ -122,8 +123,8 @@ def render_report(v, figures: dict) -> str:
             out.append(
                 f"The intervals do not all contain 1. Leaving **{e.explained_by}** out of the AM brings every one of "
                 f"them to contain 1 (σ_sim/σ_AM without it: {e.explained_ratio.min():.3f}..{e.explained_ratio.max():.3f}): "
-                f"the AM's σ is {100 * -e.am_change:.1f} % too large on average because of how it maps "
-                f"{e.explained_by}. "
+                f"with it, the AM's σ is {100 * e.am_change:.1f} % too large on average, because of how it "
+                f"maps {e.explained_by}. "
                 + ("The AM maps runner-block parallelism eb onto the pivot coordinates x_i, y_i (DESIGN §5); in the "
                    "physics a bore offset moves the leg axis, not the pivot, and the encoder-mode lasers still measure "
                    "|p_i − tip| to second order (offset²/2l, 1.9 nm at 40 µm), so eb hardly reaches the tip."

@@ -6,10 +6,11 @@
     measuring points. Per point and axis, the spread of the simulated estimation error
     across the machines, s, is compared with the analytic sigma (AM, Eq 10) and the Monte
     Carlo sigma (MC): the ratio s / sigma_AM with its confidence interval from the chi-square
-    distribution of (M - 1) s^2 / sigma^2. The check passes when every interval contains 1
-    (simultaneous intervals: Bonferroni over the 3 n tests, each at (1 - confidence) / 3n),
+    distribution of (M - 1) s^2 / sigma^2. The check passes when every interval contains 1,
     or when one Table 1 source, left out of the AM, brings them all to contain 1: then the
-    report names the source whose physics the AM gets wrong and by how much.
+    report names the source whose physics the AM gets wrong and by how much (the best fit if
+    several do). The intervals are simultaneous: Bonferroni over the 3 n intervals of the AM
+    and of each of the source diagnoses, so neither the check nor a diagnosis passes by chance.
     The probe error ``ep`` is not drawn (it is kept out of the AM's 15 parameters, as in the
     paper).
 :func:`points30_experiment`
@@ -66,31 +67,40 @@ class EnsembleCheck:
     ratio_sim_over_am: np.ndarray  # (n, 3)
     ratio_sim_over_mc: np.ndarray  # (n, 3)
     ci: np.ndarray  # (n, 3, 2) per-point intervals at `confidence`
-    ci_simultaneous: np.ndarray  # (n, 3, 2) Bonferroni over the 3 n tests
+    ci_simultaneous: np.ndarray  # (n, 3, 2) Bonferroni over the 3 n tests and the per-source diagnoses
     contains_one: bool
     explained_by: str | None  # Table 1 source whose removal from the AM explains a failure
     explained_ratio: np.ndarray | None  # (n, 3) s / sigma_AM without that source
-    am_change: float | None  # relative change of the mean AM sigma without that source
-    passed: bool
+    am_change: float | None  # how much too large the mean AM sigma is with that source: mean(AM)/mean(AM without) - 1
+    passed: bool  # every interval contains 1, or one source explains it (the issue's second criterion)
 
     def to_dict(self) -> dict:
         out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(self).items()}
         return out
 
 
+_TABLE_KEY = {"design": 1, "actual": 2}  # the two ensembles of one seed draw different machines
+
+
 def _draw_machines(geometry, table, machines, seed):
     """(noise seed, Perturbation) of each machine, every stream independent."""
     for m in range(machines):
-        draw_seed, noise_seed = independent_seeds(seed, 2, m)
+        draw_seed, noise_seed = independent_seeds(seed, 2, _TABLE_KEY[table], m)
         yield noise_seed, Perturbation.draw(geometry, table, seed=draw_seed, sources=ENSEMBLE_SOURCES)
 
 
 def ensemble_check(geometry: Geometry, points, *, table: str = "actual", machines: int = 500, seed: int = 0,
                    mode: str = "encoder", mc_trials: int = 10_000, confidence: float = 0.99,
-                   progress=None) -> EnsembleCheck:
-    """See the module docstring. ``progress(done, total)`` after each machine."""
+                   inputs: InputModel | None = None, progress=None) -> EnsembleCheck:
+    """See the module docstring. ``progress(done, total)`` after each machine.
+
+    ``inputs`` is the AM's input model under test (default: Table 1 column ``table``); the
+    machines are always drawn from ``table`` (a test passes a wrong model to see the check fail).
+    """
     if machines < 10:
         raise ValueError(f"machines must be >= 10 for a spread, got {machines}")
+    if table not in _TABLE_KEY:
+        raise ValueError(f"table must be one of {sorted(_TABLE_KEY)}, got {table!r}")
     tips = np.asarray(points, float)
     motors = inverse(geometry, tips)
     state = NominalState.from_tips(geometry, tips, motors=motors)
@@ -100,26 +110,34 @@ def ensemble_check(geometry: Geometry, points, *, table: str = "actual", machine
         err[m] = qs.estimate(geometry, mode).tip - qs.tip_true
         if progress is not None:
             progress(m + 1, machines)
-    inputs = InputModel.from_table(geometry, table)
+    inputs = InputModel.from_table(geometry, table) if inputs is None else inputs
     am = analytic_model(state, inputs, mode=mode)
-    mc_seed = independent_seeds(seed, 1, machines)[0]
+    mc_seed = independent_seeds(seed, 1, _TABLE_KEY[table], machines)[0]
     mc = monte_carlo(state, inputs, np.random.default_rng(mc_seed), trials=mc_trials, mode=mode)
     s = err.std(axis=0, ddof=1)
     ratio = s / am.sigma
     ci = ratio_interval(ratio, machines, confidence)
-    sim_ci = ratio_interval(ratio, machines, 1.0 - (1.0 - confidence) / ratio.size)
+    # one level for the check and its diagnosis (each source left out of the AM in turn):
+    # Bonferroni over every interval of both, so that a diagnosis cannot pass by chance
+    level = 1.0 - (1.0 - confidence) / (ratio.size * (1 + len(inputs.sources)))
+    sim_ci = ratio_interval(ratio, machines, level)
     contains = bool(np.all((sim_ci[..., 0] <= 1.0) & (sim_ci[..., 1] >= 1.0)))
     explained, explained_ratio, change = None, None, None
     if not contains:
+        best = None
         for source in inputs.sources:
             reduced = analytic_model(state, inputs.scaled(source, 0.0), mode=mode).sigma
             with np.errstate(divide="ignore", invalid="ignore"):
                 r2 = s / reduced
-            c2 = ratio_interval(r2, machines, 1.0 - (1.0 - confidence) / ratio.size)
-            if np.all(np.isfinite(r2)) and np.all((c2[..., 0] <= 1.0) & (c2[..., 1] >= 1.0)):
-                explained, explained_ratio = source, r2
-                change = float(np.mean(reduced) / np.mean(am.sigma) - 1.0)
-                break
+            if not np.all(np.isfinite(r2)):
+                continue
+            c2 = ratio_interval(r2, machines, level)
+            if np.all((c2[..., 0] <= 1.0) & (c2[..., 1] >= 1.0)):
+                misfit = float(np.max(np.abs(np.log(r2))))
+                if best is None or misfit < best[0]:
+                    best = (misfit, source, r2, float(np.mean(am.sigma) / np.mean(reduced) - 1.0))
+        if best is not None:
+            _, explained, explained_ratio, change = best
     return EnsembleCheck(table=table, mode=mode, machines=machines, seed=seed, confidence=confidence,
                          sim_sigma=s, sim_mean=err.mean(axis=0), am_sigma=am.sigma, mc_sigma=mc.sigma,
                          ratio_sim_over_am=ratio, ratio_sim_over_mc=s / mc.sigma, ci=ci,

@@ -13,6 +13,7 @@ of the servos' sag; dynamic runs (:mod:`sim.dynamics`) are a different thing.
 from __future__ import annotations
 
 import dataclasses
+import weakref
 
 import numpy as np
 
@@ -20,10 +21,10 @@ from kinematics import LEGS, Geometry, forward, lengths_from_lasers, load_geomet
 
 from .edits import EDITS
 from .errors import ProjectionFailed, SimError
-from .mjcf import MACHINE_XML, ModelSettings, rotation_to_quat
+from .mjcf import MACHINE_XML, ModelSettings, machine_xml, meshes, rotation_to_quat
 from .perturb import Perturbation
 
-__all__ = ["QuasiStatic", "VirtualMachine", "apply_settings", "INTEGRATORS"]
+__all__ = ["QuasiStatic", "VirtualMachine", "apply_settings", "machine_spec", "INTEGRATORS"]
 
 INTEGRATORS = {"Euler": 0, "RK4": 1, "implicit": 2, "implicitfast": 3}
 
@@ -68,6 +69,33 @@ class QuasiStatic:
         return np.linalg.norm(self.estimate(geometry, mode).tip - self.tip_true, axis=-1)
 
 
+_SPECS: "weakref.WeakKeyDictionary[Geometry, object]" = weakref.WeakKeyDictionary()
+
+
+def machine_spec(geometry: Geometry):
+    """The unperturbed ``MjSpec`` of ``geometry`` (cached; callers copy it).
+
+    The committed ``models/tetracmm/tetracmm.xml`` when it is what the generator writes for this
+    geometry (the nominal machine: its absolute mesh directory lets the recorded XML compile
+    from anywhere); otherwise the MJCF and meshes generated from the geometry in memory (a
+    ``--config`` machine file, e.g. a calibrated one).
+    """
+    import mujoco
+
+    spec = _SPECS.get(geometry)
+    if spec is None:
+        xml = machine_xml(geometry)
+        if MACHINE_XML.exists() and xml == MACHINE_XML.read_text():
+            spec = mujoco.MjSpec.from_file(str(MACHINE_XML))
+            spec.meshdir = str((MACHINE_XML.parent / spec.meshdir).resolve())
+        else:
+            assets = {name + ".stl": mesh.export(file_type="stl") for name, mesh in meshes(geometry).items()}
+            spec = mujoco.MjSpec.from_string(xml, assets=assets)
+            spec.meshdir = ""
+        _SPECS[geometry] = spec
+    return spec
+
+
 def apply_settings(model, settings: ModelSettings) -> None:
     """Write ``settings`` into a compiled model (timestep, integrator, loops, servos, armature)."""
     import mujoco
@@ -104,7 +132,8 @@ class VirtualMachine:
     settings : ModelSettings, optional
         Physics settings written into the compiled model (the MJCF's defaults otherwise).
     spec : mujoco.MjSpec, optional
-        The model to start from (default: ``models/tetracmm/tetracmm.xml``); not modified.
+        The model to start from (default: :func:`machine_spec` of ``geometry``, the committed
+        ``models/tetracmm/tetracmm.xml`` for the nominal machine); not modified.
     seed : int
         Seed of the random parts (laser noise, run-out, repeatability) of measurements.
 
@@ -119,12 +148,7 @@ class VirtualMachine:
 
         self.geometry = load_geometry() if geometry is None else geometry
         self.perturbation = Perturbation.none() if perturbation is None else perturbation
-        if spec is None:
-            base = mujoco.MjSpec.from_file(str(MACHINE_XML))
-            # absolute mesh directory: the recorded XML (self.xml) compiles from anywhere
-            base.meshdir = str((MACHINE_XML.parent / base.meshdir).resolve())
-        else:
-            base = spec
+        base = machine_spec(self.geometry) if spec is None else spec
         self.spec = self.perturbation.apply(base)
         self.model = self.spec.compile()
         self.settings = settings
@@ -287,38 +311,40 @@ class VirtualMachine:
         snapshot = {k: getattr(m, k).copy() for k in self._frames}
         for k in range(n):
             draws = self.perturbation.random_edits(self.rng) if random else []
-            extra = np.zeros(3)
-            for inj, delta in draws:
-                if inj.source == "em":
-                    extra["abc".index(inj.leg)] += float(delta["gap"])
-                    continue
-                args = (inj.leg,) if inj.leg is not None else ()
-                EDITS[inj.source][0](m, *args, **{p: (float(v) if np.ndim(v) == 0 else v) for p, v in delta.items()})
-            self._initial_guess(z[k])
-            if approach is None:
-                step = np.sign(z[k] - self._last)
-                self._side = np.where(step > 0, -1.0, np.where(step < 0, 1.0, self._side))
-            else:
-                if approach not in (1, -1):
-                    raise ValueError(f"approach must be None, +1 or -1, got {approach!r}")
-                self._side = np.full(3, -float(approach))
-            for i, (qa, _, half) in self._backlash.items():
-                d.qpos[qa] = self._side[i] * half + extra[i]
-            self._last = z[k].copy()
-            res[k], its[k] = self.project(tol)
-            mujoco.mj_sensorPos(m, d)
-            out["enc"][k] = self.encoders_from_slides(d.sensordata[self._enc])
-            out["las"][k] = d.sensordata[self._las]
-            if np.any(out["las"][k] < 0):
-                raise SimError(f"a laser beam missed its reflector at motors {z[k].tolist()} m "
-                               f"(readings {out['las'][k].tolist()})")
-            out["tip"][k] = d.sensordata[self._tip_sensor:self._tip_sensor + 3]
-            piv[k] = d.site_xpos[self._pivot_sites]
-            for name, gid in self._balls.items():
-                balls[name][k] = d.geom_xpos[gid]
-            if draws:
-                for name, arr in snapshot.items():
-                    getattr(m, name)[:] = arr
+            try:
+                extra = np.zeros(3)
+                for inj, delta in draws:
+                    if inj.source == "em":
+                        extra["abc".index(inj.leg)] += float(delta["gap"])
+                        continue
+                    args = (inj.leg,) if inj.leg is not None else ()
+                    EDITS[inj.source][0](m, *args, **{p: (float(v) if np.ndim(v) == 0 else v) for p, v in delta.items()})
+                self._initial_guess(z[k])
+                if approach is None:
+                    step = np.sign(z[k] - self._last)
+                    self._side = np.where(step > 0, -1.0, np.where(step < 0, 1.0, self._side))
+                else:
+                    if approach not in (1, -1):
+                        raise ValueError(f"approach must be None, +1 or -1, got {approach!r}")
+                    self._side = np.full(3, -float(approach))
+                for i, (qa, _, half) in self._backlash.items():
+                    d.qpos[qa] = self._side[i] * half + extra[i]
+                self._last = z[k].copy()
+                res[k], its[k] = self.project(tol)
+                mujoco.mj_sensorPos(m, d)
+                out["enc"][k] = self.encoders_from_slides(d.sensordata[self._enc])
+                out["las"][k] = d.sensordata[self._las]
+                if np.any(out["las"][k] < 0):
+                    raise SimError(f"a laser beam missed its reflector at motors {z[k].tolist()} m "
+                                   f"(readings {out['las'][k].tolist()})")
+                out["tip"][k] = d.sensordata[self._tip_sensor:self._tip_sensor + 3]
+                piv[k] = d.site_xpos[self._pivot_sites]
+                for name, gid in self._balls.items():
+                    balls[name][k] = d.geom_xpos[gid]
+            finally:  # the random draw belongs to this configuration only, even when it fails
+                if draws:
+                    for name, arr in snapshot.items():
+                        getattr(m, name)[:] = arr
         result = QuasiStatic(motors=z, encoders=out["enc"], lasers=out["las"], tip_true=out["tip"],
                              pivots_true=piv, residual=res, iterations=its, balls=balls)
         if single:

@@ -113,3 +113,19 @@ def test_master_cmm_measures_the_scene_balls():
 
     with pytest.raises(UnknownElement, match="nope"):
         MasterCMM().measure_balls(m, d, ["nope"])
+
+
+def test_a_machine_file_other_than_the_nominal_one_is_what_the_simulator_builds(tmp_path):
+    """--config: the virtual machine is generated from the geometry it is given."""
+    g = kin.load_geometry()
+    other = g.with_changes(leg_angles=np.radians([66.0, 66.5, 66.0]), dead_distance=g.dead_distance + [1e-3, 0, 0],
+                           pivot_home=g.pivot_home + [[1e-3, 0, 0], [0, 2e-3, 0], [0, 0, 1e-3]])
+    path = tmp_path / "other.toml"
+    path.write_text(other.to_toml())
+    other = kin.load_geometry(path)
+    z = kin.random_configurations(other, np.random.default_rng(0), 40)
+    qs = VirtualMachine(other).measure(z, random=False)
+    assert np.max(np.abs(qs.tip_true - kin.forward(other, z).tip)) <= 1e-12
+    assert np.max(qs.estimation_error(other)) <= 1e-12
+    # and the nominal model is not: the two machines differ by millimetres
+    assert np.max(np.abs(qs.tip_true - kin.forward(g, z).tip)) > 1e-4

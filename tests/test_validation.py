@@ -57,10 +57,19 @@ def test_small_ensembles_agree_or_name_the_missing_physics(geometry, points):
     assert design.contains_one and design.passed
     width = design.ci_simultaneous[..., 1] - design.ci_simultaneous[..., 0]
     assert np.all(width > 0.4)  # 40 machines: a wide interval, honestly reported
-    actual = ensemble_check(geometry, points[:5], table="actual", machines=120, seed=3, mc_trials=2000)
-    assert actual.passed
-    if not actual.contains_one:
-        assert actual.explained_by == "eb" and actual.am_change < -0.05
+    actual = ensemble_check(geometry, points[:5], table="actual", machines=200, seed=3, mc_trials=2000)
+    # the AM maps eb onto the pivots; the physics does not: the check names it
+    assert not actual.contains_one
+    assert actual.passed and actual.explained_by == "eb" and actual.am_change > 0.05
+
+
+def test_a_wrong_analytic_model_fails_the_ensemble_check(geometry, points):
+    from errors import InputModel
+
+    wrong = InputModel.from_table(geometry, "design").scaled("es", 1.5)  # sigma 50 % too large
+    check = ensemble_check(geometry, points[:5], table="design", machines=150, seed=3, mc_trials=2000,
+                           inputs=wrong)
+    assert not check.contains_one and check.explained_by is None and not check.passed
 
 
 def test_reduced_validate_runs_and_passes(tmp_path, capsys):
