@@ -33,7 +33,7 @@ import math
 import numpy as np
 from scipy import stats
 
-from .analytic import K95_3D, mahalanobis2
+from .analytic import coverage_factor, mahalanobis2
 from .model import NominalState, measured_tip
 from .parameters import InputError, InputModel
 
@@ -67,7 +67,7 @@ class MonteCarloResult:
     covariance : (n, 3, 3) m^2
     low, high : (n, 3) m           95 % probabilistically symmetric coverage interval
     coverage_factor : (n,)         k_p of the MC hyperellipsoid (S2 §7.7.2)
-    am_coverage : (n,)             fraction of trials inside the AM 95 % ellipsoid (NaN without AM)
+    am_coverage : (n,)             fraction of trials inside the AM ellipsoid of coverage p (NaN without AM)
     tolerance : (n, 3) m           delta (n_dig) of u(y)
     interval_se : (n, 3) m         standard error of the interval ends (block spread, or the
                                    asymptotic quantile error with a Gaussian density for a fixed run)
@@ -150,7 +150,7 @@ def _block_stats(dev, ok, p, am_cov):
             inside = np.full(dev.shape[1], np.nan)
         else:
             d2am = mahalanobis2(dev, am_cov)
-            inside = np.sum((d2am <= K95_3D**2) & ok, axis=0) / np.maximum(n_ok, 1)
+            inside = np.sum((d2am <= coverage_factor(p, 3) ** 2) & ok, axis=0) / np.maximum(n_ok, 1)
     return dict(n_ok=n_ok, failed=m - n_ok, mean=mean, cov=cov, sigma=sigma, se=se, low=q[0],
                 high=q[1], k=k, inside=inside)
 
@@ -234,7 +234,8 @@ def adaptive_monte_carlo(state: NominalState, inputs: InputModel, rng: np.random
             clean = failed == 0
             spread = [np.std(np.stack(hist[k]), axis=0, ddof=1) / math.sqrt(h) for k in keys]
             point_ok = np.all([np.all(2 * s <= delta, axis=-1) for s in spread], axis=0)
-            rule = np.all(point_ok[clean])
+            # the points without failed trials decide; none such: no decision (never "converged")
+            rule = bool(np.any(clean)) and bool(np.all(point_ok[clean]))
         if rule:
             converged = True
             break

@@ -55,6 +55,8 @@ def main(argv=None) -> int:
         return int(args.run(args) or 0)
     except ValueError as exc:  # the project's exceptions are ValueErrors
         return fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    except OSError as exc:  # a file or directory that cannot be read or written
+        return fail(f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc))
     except KeyboardInterrupt:
         return fail("interrupted")
     except BrokenPipeError:

@@ -35,6 +35,9 @@ def run(args) -> int:
         raise ValueError(f"--speed must be > 0 m/s, got {args.speed}")
     g = load(args)
     if args.rrd:  # one-off imports (~1 s) are start-up, not part of the run's wall time
+        from pathlib import Path
+
+        Path(args.rrd).parent.mkdir(parents=True, exist_ok=True)  # fail before the run, not after
         import rerun  # noqa: F401
         import trimesh  # noqa: F401
     t0 = time.perf_counter()

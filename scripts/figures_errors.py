@@ -35,17 +35,17 @@ def volumetric_figure(budget, path, measured=None, measured_label="micro-CMM vs 
     fig, ax = new_figure(figsize=(12, 4.5))
     _mark_failures(ax, budget, x)
     top = 1.3 * np.nanmax(np.concatenate([am[ok], mc[ok]])) * sc if np.any(ok) else None
+    e = None if measured is None else np.asarray(measured, float) * sc
+    if top is not None and e is not None:
+        top = max(top, 1.1 * np.nanmax(e))  # the axis first, then every bar clipped to it
     a = np.where(np.isfinite(am), am * sc, np.nan)
     m = np.where(np.isfinite(mc), mc * sc, np.nan)
     if top is not None:
         a, m = np.minimum(a, top), np.minimum(m, top)
-    if measured is None:
+    if e is None:
         ax.bar(x - 0.2, a, 0.4, color="tab:blue", label="AM (Eq 10)")
         ax.bar(x + 0.2, m, 0.4, facecolor="none", edgecolor="k", label=f"MC ({budget.mc.trials} trials)")
     else:
-        e = np.asarray(measured, float) * sc
-        if top is not None:
-            top = max(top, 1.1 * np.nanmax(e))
         ax.bar(x - 0.27, e, 0.27, facecolor="white", edgecolor="k", hatch="////", label=measured_label)
         ax.bar(x, a, 0.27, color="tab:blue", label="AM 3σ (Eq 10)")
         ax.bar(x + 0.27, m, 0.27, facecolor="none", edgecolor="k", label=f"MC 3σ ({budget.mc.trials} trials)")

@@ -27,10 +27,10 @@ def headline_table(v) -> str:
         "| check | figure | limit | result |", "|---|---|---|---|",
         f"| nominal agreement, quasi-static ({n.configurations} configurations) | encoder "
         f"{_f(n.quasi_static_max['encoder'])}, paper {_f(n.quasi_static_max['paper'])} | "
-        f"{_f(n.limit)} | {_mark(n.passed)} |",
-        f"| nominal agreement, dynamic ({n.dynamic_trajectory}, 10 mm/s) | encoder {_f(n.dynamic_max['encoder'])} "
-        f"(constraint residual {_f(n.dynamic_residual_max)}) | first-order effect of the residual, "
-        f"{_f(n.dynamic_bound['encoder'])} | {_mark(n.passed)} |",
+        f"{_f(n.limit)} | {_mark(n.quasi_static_passed)} |",
+        f"| nominal agreement, dynamic ({n.dynamic_trajectory}, {n.dynamic_speed * 1e3:g} mm/s) | encoder "
+        f"{_f(n.dynamic_max['encoder'])} (constraint residual {_f(n.dynamic_residual_max)}) | first-order effect "
+        f"of the residual, {_f(n.dynamic_bound['encoder'])} | {_mark(n.dynamic_passed)} |",
     ]
     c = v.columns
     worst_enc = max(val for p, val in c.worst["encoder"].items() if not c.zero_column["encoder"][p])

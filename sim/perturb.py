@@ -192,7 +192,8 @@ class Perturbation:
     def draw(cls, geometry: Geometry, table: str = "design", seed: int = 0, *,
              random_share: Mapping[str, float] | None = None, sources=SOURCES,
              motor_path_sigma: tuple = (0.0, 0.0)) -> "Perturbation":
-        """A seeded draw of every source from Table 1 column ``table`` (sigma = epsilon/3).
+        """A seeded draw of every source from Table 1 column ``table`` (sigma = epsilon/3, or
+        epsilon/sqrt(3) for a table marked uniform, whose systematic parts are then uniform).
 
         For each source, a share ``f`` (:data:`DEFAULT_RANDOM_SHARE`, override per source
         with ``random_share``) of the variance goes into the random part
@@ -222,15 +223,18 @@ class Perturbation:
         r_home = l_home - geometry.dead_distance
         dist = t.distribution
 
-        def draw(sigma, shape=()):
-            if dist == "uniform":  # half-width epsilon = 3 sigma
-                return rng.uniform(-3 * sigma, 3 * sigma, size=shape)
+        def sd(eps):  # standard deviation of a source of error value eps (as errors.InputModel)
+            return eps / 3.0 if dist == "normal" else eps / math.sqrt(3.0)
+
+        def draw(sigma, shape=()):  # a systematic value of standard deviation sigma
+            if dist == "uniform":  # half-width sqrt(3) sigma (epsilon for the whole source)
+                return rng.uniform(-math.sqrt(3.0) * sigma, math.sqrt(3.0) * sigma, size=shape)
             return rng.normal(0.0, sigma, size=shape)
 
         out = []
-        ecos_mag = abs(draw(t.ecos / 3))
+        ecos_mag = abs(draw(sd(t.ecos)))
         ecos_dir = rng.uniform(0, 2 * math.pi)
-        eab_angle = draw(t.eab_angle / 3)
+        eab_angle = draw(sd(t.eab_angle))
         for leg_i, leg in enumerate(LEGS):
             for src in sources:
                 if src == "ep":
@@ -238,25 +242,25 @@ class Perturbation:
                 f = share[src]
                 ss, sr = math.sqrt(1 - f), math.sqrt(f)
                 if src == "es":
-                    sig = t.es / 3
+                    sig = sd(t.es)
                     out.append(inject("es", leg, offset=draw(sig * ss, 3), random={"offset": np.full(3, sig * sr)}))
                 elif src == "eb":
-                    sig = t.eb / 3
+                    sig = sd(t.eb)
                     out.append(inject("eb", leg, offset=draw(sig * ss, 2), random={"offset": np.full(2, sig * sr)}))
                 elif src == "em":
-                    sig = t.em / 3
+                    sig = sd(t.em)
                     out.append(inject("em", leg, gap=2 * abs(draw(sig * ss)), random={"gap": sig * sr}))
                 elif src == "ed":
-                    sig = t.ed / 3
+                    sig = sd(t.ed)
                     out.append(inject("ed", leg, bias=draw(sig * ss), random={"bias": sig * sr}))
                 elif src == "ecos":
                     phi = math.acos(r_home[leg_i] / (r_home[leg_i] + ecos_mag * ss))
                     out.append(inject("ecos", leg, tilt=phi * np.array([math.cos(ecos_dir), math.sin(ecos_dir)])))
                 elif src == "eab":
                     out.append(inject("eab", leg, offset=t.eab_offset, angle=eab_angle * ss,
-                                      random={"angle": t.eab_angle / 3 * sr}))
+                                      random={"angle": sd(t.eab_angle) * sr}))
                 elif src == "etheta":
-                    sig = t.etheta / (3 * l_home)
+                    sig = sd(t.etheta) / l_home
                     out.append(inject("etheta", leg, rotation=draw(sig * ss, 2),
                                       random={"rotation": np.full(2, sig * sr)}))
                 elif src == "motor_path":
@@ -267,7 +271,7 @@ class Perturbation:
                     raise ValueError(f"unknown error source {src!r}; expected one of {SOURCES}")
         if "ep" in sources:
             f = share["ep"]
-            sig = t.ep / 3
+            sig = sd(t.ep)
             out.append(inject("ep", None, offset=draw(sig * math.sqrt(1 - f), 3),
                               random={"offset": np.full(3, sig * math.sqrt(f))}))
         return cls(tuple(out), origin=table, seed=int(seed),

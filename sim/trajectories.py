@@ -47,10 +47,16 @@ class Trajectory:
         return float(self.times[-1]) if len(self.times) else 0.0
 
 
+MAX_SEGMENT_STEPS = 5e6  # steps of one move: beyond it a run would take too long or exhaust memory
+
+
 def _profile(length, speed, ramp, dt):
     """Arc length s(t) of a rest-to-rest move: sin^2 ramps of ``ramp`` s, cruise at ``speed``."""
     v = speed if length >= speed * ramp else length / ramp
     total = length / v + ramp
+    if total / dt > MAX_SEGMENT_STEPS:
+        raise ValueError(f"a {length * 1e3:.1f} mm move at {speed * 1e3:g} mm/s takes {total:.0f} s = "
+                         f"{total / dt:.3g} steps of {dt * 1e3:g} ms (at most {MAX_SEGMENT_STEPS:.0e}): raise the speed")
     t = np.arange(0.0, total + 0.5 * dt, dt)
     t = t[t <= total + 1e-12]
     s = np.where(t < ramp, v * (t / 2 - ramp / (2 * math.pi) * np.sin(math.pi * t / ramp)),

@@ -51,7 +51,10 @@ class NominalAgreement:
     dynamic_residual_max: float
     dynamic_trajectory: str
     dynamic_bound: dict  # mode -> m: the largest allowed dynamic error (see nominal_agreement)
+    dynamic_speed: float  # m/s
     limit: float
+    quasi_static_passed: bool
+    dynamic_passed: bool
     passed: bool
     run: object = None  # the dynamic run (sim.dynamics.DynamicRun), for the log
     machine: object = None  # its VirtualMachine
@@ -105,12 +108,13 @@ def nominal_agreement(geometry: Geometry, *, configurations: int = 200, seed: in
         dyn[mode] = float(np.max(err[use])) if np.any(use) else float("nan")
         bound[mode] = float(np.max(allowed[use])) if np.any(use) else float("nan")
         dyn_ok &= bool(np.all(err[use] <= allowed[use] + 1e-15))
-    passed = all(v <= limit for v in qs_max.values()) and dyn_ok
+    qs_ok = all(v <= limit for v in qs_max.values())
     return NominalAgreement(configurations=len(motors), quasi_static_max=qs_max,
                             quasi_static_residual_max=qs.max_residual, dynamic_max=dyn,
                             dynamic_residual_max=float(np.max(run.residual)),
-                            dynamic_trajectory=trajectory, dynamic_bound=bound, limit=limit,
-                            passed=passed, run=run, machine=vm_dyn)
+                            dynamic_trajectory=trajectory, dynamic_bound=bound, dynamic_speed=speed,
+                            limit=limit, quasi_static_passed=qs_ok, dynamic_passed=dyn_ok,
+                            passed=qs_ok and dyn_ok, run=run, machine=vm_dyn)
 
 
 def _residual_bound(geometry, est, use, residual, mode):

@@ -121,3 +121,22 @@ def test_paper_mode_first_order_failure_detected(state, geometry):
     assert flagged.any()
     bad = (mc.failed[flagged] > 0) | np.any(np.abs(c.sigma_ratio[flagged] - 1) > 0.03, axis=-1)
     assert np.all(bad)
+
+
+def test_adaptive_does_not_claim_convergence_when_every_point_has_failures(state, geometry):
+    """Only level points (paper mode): every point has failed trials, so no point may decide."""
+    dz = np.abs(state.motors - state.motors[:, 1:2])[:, [0, 2]].min(axis=-1)
+    level = np.flatnonzero(dz < 1e-9)[:2]
+    m = InputModel.from_table(geometry, "actual")
+    mc = adaptive_monte_carlo(state[level], m, np.random.default_rng(SEED), mode="paper", block=2000,
+                              max_trials=8000)
+    assert np.all(mc.failed > 0)
+    assert not mc.converged and not np.any(mc.converged_points)
+
+
+def test_ellipsoid_coverage_follows_p(state, geometry):
+    m = InputModel.from_table(geometry, "design")
+    am = analytic_model(state[:5], m)
+    mc = monte_carlo(state[:5], m, np.random.default_rng(SEED), trials=10_000, am_covariance=am.covariance, p=0.5)
+    se = math.sqrt(0.25 / 10_000)
+    assert np.all(np.abs(mc.am_coverage - 0.5) < 4 * se), mc.am_coverage
