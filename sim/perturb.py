@@ -23,7 +23,7 @@ from typing import Mapping
 
 import numpy as np
 
-from kinematics import LEGS, Geometry
+from kinematics import LEGS, Geometry, home_pose, laser_readings
 
 from . import edits
 
@@ -219,8 +219,9 @@ class Perturbation:
                 raise ValueError(f"random_share needs sources in {SOURCES} and shares in [0, 1], got {k!r}: {v!r}")
             share[k] = float(v)
         rng = np.random.default_rng(seed)
-        l_home = float(np.mean(np.linalg.norm(geometry.pivot_home - _home_tip(geometry), axis=-1)))
-        r_home = l_home - geometry.dead_distance
+        home = home_pose(geometry)
+        l_home = float(np.mean(home.lengths))
+        r_home = laser_readings(geometry, home.lengths)
         dist = t.distribution
 
         def sd(eps):  # standard deviation of a source of error value eps (as errors.InputModel)
@@ -320,9 +321,3 @@ class Perturbation:
         if not self.injections:
             return "no injected errors (nominal machine)"
         return "\n".join(i.why for i in self.injections)
-
-
-def _home_tip(g: Geometry) -> np.ndarray:
-    from kinematics import home_pose
-
-    return home_pose(g).tip

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from errors import ellipsoid_axes
 from kinematics import Geometry, measuring_points
 
 from .ensemble import EnsembleCheck, Points30, ensemble_check, points30_experiment
@@ -153,10 +154,8 @@ def write_validation_rrd(path, result: Validation, geometry: Geometry, *, magnif
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     rec.save(str(path), default_blueprint=_blueprint())
     p = result.points30
-    cov = p.budget.am.covariance
-    w, v = np.linalg.eigh(cov)
-    half = 3.0 * np.sqrt(np.clip(w, 0.0, None))
-    quats = np.stack([_quat_xyzw(m) for m in v])
+    half, axes = ellipsoid_axes(p.budget.am.covariance, k=3.0)  # 3 sigma
+    quats = np.stack([_quat_xyzw(m) for m in axes])
     with rec:
         log_run(rec, result.nominal.run, result.nominal.machine, geometry,
                 metadata={"validation": "nominal agreement (unperturbed machine)"})

@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from errors import PARAMETER_NAMES, NominalState, jacobian
-from kinematics import LEGS, Geometry, inverse, lengths_from_lasers, measure
+from kinematics import LEGS, Geometry, home_pose, inverse, laser_readings, lengths_from_lasers, measure
 
 from .machine import VirtualMachine
 from .perturb import Perturbation, inject
@@ -134,7 +134,7 @@ def _pair_angles(pivots, tip):
     return np.arccos(np.clip(np.sum(u[..., [0, 1, 2], :] * u[..., [1, 2, 0], :], -1), -1.0, 1.0))
 
 
-def realised_inputs(geometry: Geometry, qs, mode: str = "encoder") -> np.ndarray:
+def realised_inputs(geometry: Geometry, qs) -> np.ndarray:
     """The 15 input errors (model input - truth) the physics realised at each configuration.
 
     Pivots: the model's pivots (nominal paths at the encoder readings) minus the simulator's
@@ -187,8 +187,7 @@ def _injections(geometry: Geometry, delta: float):
     for leg in LEGS:
         out[f"l_{leg}"] = (Perturbation.of(inject("ed", leg, bias=delta)),
                            f"laser {leg} bias {delta * 1e6:g} um")
-    r_home = float(np.mean(np.linalg.norm(geometry.pivot_home - _home_tip(geometry), axis=-1))
-                   - np.mean(geometry.dead_distance))
+    r_home = float(np.mean(laser_readings(geometry, home_pose(geometry).lengths)))
     phi = math.acos(r_home / (r_home + delta))
     out["ecos"] = (Perturbation.of(*[inject("ecos", leg, tilt=[phi, 0.0]) for leg in LEGS]),
                    f"every laser beam tilted {phi * 1e3:.3f} mrad: r (1/cos phi - 1) = {delta * 1e6:g} um "
@@ -200,12 +199,6 @@ def _injections(geometry: Geometry, delta: float):
     out["etheta"] = (None, "leg b rotated outwards about the apex so that the angles a-b and b-c "
                            f"grow by {delta / 0.425 * 1e6:.3f} urad ({delta * 1e6:g} um over 425 mm)")
     return out
-
-
-def _home_tip(geometry):
-    from kinematics import home_pose
-
-    return home_pose(geometry).tip
 
 
 def _etheta_perturbation(geometry, motors, dbeta):

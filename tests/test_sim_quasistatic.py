@@ -37,11 +37,12 @@ def test_projection_converges_from_a_wrong_start(geometry):
     assert np.max(np.linalg.norm(q.tip_true - kin.forward(geometry, motors).tip, axis=-1)) > 1e-6
 
 
-def test_projection_failure_raises(geometry, nominal):
+def test_projection_failure_raises(geometry):
+    vm = VirtualMachine(geometry)  # its own machine: the state is spoilt on purpose
+    vm._initial_guess(np.zeros(3))
+    vm.data.qpos[vm._frame_q] += 0.01
     with pytest.raises(ProjectionFailed, match="constraint residual"):
-        nominal._initial_guess(np.zeros(3))
-        nominal.data.qpos[nominal._frame_q] += 0.01
-        nominal.project(tol=1e-12, max_iter=0)
+        vm.project(tol=1e-12, max_iter=0)
 
 
 def test_single_configuration_and_bad_input(geometry, nominal):
