@@ -93,14 +93,14 @@ def paper_procedure(machine: TruthMachine, *, heights: int = 6, sphere_positions
     zs = np.linspace(0.6 * lo + 0.4 * sweep, 0.6 * hi - 0.4 * sweep, heights)
     centers = np.zeros((3, len(sphere_heights), 3))
     csig = np.zeros_like(centers)
-    paths, home, home_sig = [], np.zeros((3, 3)), np.zeros((3, 3))
+    paths, home, home_cov = [], np.zeros((3, 3)), np.zeros((3, 3, 3))
     for i in range(3):
         z_m = np.zeros((heights, 3))
         z_m[:, i] = zs
         z_m[:, [x for x in range(3) if x != i]] = zs[:, None]
         r_m = machine.run(z_m)
         m_hat = machine.cmm(r_m.balls_m[:, i])
-        offsets = []
+        offsets, offset_cov = [], np.zeros((3, 3))
         for k, h in enumerate(sphere_heights):
             z_s = z_m[h] + _sweep(i, sweep, sphere_positions)
             if not np.all(admissible(g0, z_s, margin=0.05)):
@@ -109,13 +109,18 @@ def paper_procedure(machine: TruthMachine, *, heights: int = 6, sphere_positions
             fit = fit_sphere(machine.cmm(r_s.balls_s[:, i]), sigma=machine.sigma_cmm)
             centers[i, k], csig[i, k] = fit.center, fit.center_sigma
             offsets.append(m_hat[h] - fit.center)
+            offset_cov += fit.covariance[:3, :3] + machine.sigma_cmm ** 2 * np.eye(3)  # centre and m_hat
         p_hat = m_hat - np.mean(offsets, axis=0)
         enc = r_m.encoders[:, i]
         line = fit_line(np.column_stack([p_hat[:, :2], enc]), sigma=machine.sigma_cmm)  # m_hat's CMM noise
         paths.append(line)
-        off_sig = np.sqrt(np.mean(csig[i] ** 2, axis=0) / len(sphere_heights) + machine.sigma_cmm ** 2 / heights)
+        # the mean m_i - p_i offset is common to every height: its full covariance (the sphere
+        # centres' x-z correlations matter), plus the line fit's x0, y0 and the mean z of p_hat
+        offset_cov /= len(sphere_heights) ** 2
         home[i] = [line.params[0], line.params[2], np.mean(p_hat[:, 2] - enc)]
-        home_sig[i] = np.sqrt(np.array([line.covariance[0, 0], line.covariance[2, 2], 0.0]) + off_sig ** 2)
+        home_cov[i] = offset_cov + np.diag([line.covariance[0, 0], line.covariance[2, 2],
+                                            machine.sigma_cmm ** 2 / heights])
+    home_sig = np.sqrt(np.diagonal(home_cov, axis1=-2, axis2=-1))
     direction = np.ones((3, 3))
     direction[:, :2] = np.array([p.slope for p in paths])
     slope_sig = np.sqrt(np.array([[p.covariance[1, 1], p.covariance[3, 3]] for p in paths]))
@@ -136,9 +141,10 @@ def paper_procedure(machine: TruthMachine, *, heights: int = 6, sphere_positions
     d = np.linalg.norm(legs, axis=-1) - r_d.lasers
     dead, dead_sd = d.mean(axis=0), d.std(axis=0, ddof=1)
     # uncertainty of the mean: scatter / sqrt(n) plus the pivots' (common to all positions)
-    u = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
-    pivot_var = home_sig ** 2 + (slope_sig ** 2 * np.mean(r_d.encoders ** 2, axis=0)[:, None]) @ np.eye(2, 3)
-    dead_sigma = np.sqrt(dead_sd ** 2 / dead_positions + np.mean(np.sum(u ** 2 * pivot_var, -1), axis=0))
+    u = np.mean(legs / np.linalg.norm(legs, axis=-1, keepdims=True), axis=0)  # (3 legs, 3)
+    slope_var = (slope_sig ** 2 * np.mean(r_d.encoders ** 2, axis=0)[:, None]) @ np.eye(2, 3)
+    pivot_cov = home_cov + slope_var[:, :, None] * np.eye(3)  # (3 legs, 3, 3)
+    dead_sigma = np.sqrt(dead_sd ** 2 / dead_positions + np.einsum("li,lij,lj->l", u, pivot_cov, u))
     g = g1.with_changes(leg_angles=angles, dead_distance=dead, dead_distance_sigma=dead_sd,
                         name=f"{g0.name} (calibrated: paper §5.3-5.6)")
     sigma = np.concatenate([home_sig.ravel(), slope_sig.ravel(), dead_sigma, angle_sig])

@@ -45,6 +45,11 @@ def test_paper_procedure_noisy_within_uncertainty():
     # samples would give a standard error of 0.056; the parameters of one machine share
     # measurements (the offset m_i - p_i, the pivots in d_i), so allow 0.3 (measured: 1.07 over 60).
     assert abs(np.var(z) - 1) < 0.3, np.var(z, axis=0)
+    # and per group, so that one group's over-stated sigma cannot hide behind the others
+    # (30 x 9, 6, 3, 3 values: standard errors about 0.09 to 0.15)
+    for name, cols in (("pivot home", slice(0, 9)), ("path slopes", slice(9, 15)),
+                       ("dead distances", slice(15, 18)), ("leg angles", slice(18, 21))):
+        assert 0.5 < np.var(z[:, cols]) < 1.6, (name, np.var(z[:, cols], axis=0))
 
 
 def test_paper_procedure_bad_input():
