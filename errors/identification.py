@@ -163,8 +163,11 @@ def predict(g: Geometry, encoders, bore=None):
         jac[..., rows, _J] = -2.0 * np.sum(dq * v[_J], -1)
         step = np.linalg.solve(jac, (np.sum(dq * dq, -1) - d2)[..., None])[..., 0]
         a = a - step
-        if np.max(np.abs(step)) < 1e-17:
+        if np.max(np.abs(step)) <= 1e-15 * np.max(np.abs(a)):
             break
+    else:
+        raise IdentificationError(f"the axis distances of the bore-offset mechanism did not converge "
+                                  f"(last step {np.max(np.abs(step)):.2e} m)")
     q = a[..., None] * v + o
     qm, pm = q.mean(-2), p.mean(-2)
     u, _, vt = np.linalg.svd(np.swapaxes(q - qm[..., None, :], -1, -2) @ (p - pm[..., None, :]))

@@ -114,8 +114,8 @@ class StudyResult:
     """:func:`payoff_study` over ``seeds``: per-machine arrays (m) and the normalised errors.
 
     ``normalised`` (machines, 21) (identified - true)/sigma; ``chi2`` (machines,) the
-    Mahalanobis distance of identified - true under the full covariance (chi^2 with 21 dof
-    if the covariance is right).
+    Mahalanobis distance of identified - true under the full covariance over the free
+    parameters (chi^2 with ``chi2_dof`` degrees of freedom if the covariance is right).
     """
 
     seeds: np.ndarray
@@ -128,6 +128,7 @@ class StudyResult:
     rms_noise_floor_m: np.ndarray
     normalised: np.ndarray
     chi2: np.ndarray
+    chi2_dof: np.ndarray  # (machines,) the free parameters of each calibration
 
     def summary(self) -> dict:
         """Medians, ratios and the normalised-error statistics (JSON-ready)."""
@@ -148,7 +149,7 @@ class StudyResult:
             "noisy_over_floor_max": float(np.max(self.rms_after_full_noisy_m / self.rms_noise_floor_m)),
             "normalised_variance": float(np.nanvar(z)),
             "normalised_variance_per_parameter": dict(zip(PARAMETER_NAMES, np.nanvar(z, axis=0).tolist())),
-            "chi2_mean": float(np.mean(self.chi2)), "chi2_dof": 21,
+            "chi2_mean": float(np.mean(self.chi2)), "chi2_dof": float(np.mean(self.chi2_dof)),
         }
 
 
@@ -159,7 +160,7 @@ def payoff_study(nominal: Geometry, *, table: str = "actual", seeds=range(50), p
     :meth:`KinematicMachine.draw` by default); ``progress(done, total)`` is called per machine."""
     make = machine_factory or KinematicMachine.draw
     seeds = np.array(list(seeds))
-    rows, zs, chi2 = [], [], []
+    rows, zs, chi2, dof = [], [], [], []
     for k, seed in enumerate(seeds):
         rng = np.random.default_rng(int(seed))
         machine = make(nominal, table, rng)
@@ -171,10 +172,12 @@ def payoff_study(nominal: Geometry, *, table: str = "actual", seeds=range(50), p
         d = (rep.full.vector - rep.truth)[free] * PARAMETER_SCALE[free]
         cov = rep.full.covariance[np.ix_(free, free)] * np.outer(PARAMETER_SCALE[free], PARAMETER_SCALE[free])
         chi2.append(float(d @ np.linalg.solve(cov, d)))
+        dof.append(int(free.sum()))
         zs.append(rep.normalised)
         if progress:
             progress(k + 1, len(seeds))
     r = np.array(rows).T
     return StudyResult(seeds=seeds, rms_before_m=r[0], rms_after_paper_m=r[1], rms_after_full_m=r[2],
                        max_after_full_m=r[3], predicted_full_m=r[4], rms_after_full_noisy_m=r[5],
-                       rms_noise_floor_m=r[6], normalised=np.array(zs), chi2=np.array(chi2))
+                       rms_noise_floor_m=r[6], normalised=np.array(zs), chi2=np.array(chi2),
+                       chi2_dof=np.array(dof))
