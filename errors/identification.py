@@ -413,7 +413,9 @@ def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, bore_offset
     cov_all[np.ix_(free, free)] = np.linalg.inv(jf.T @ jf) / np.outer(scale[free], scale[free])
     res = (sol.fun.reshape(n, 6) / w)
     dof = max(6 * n - int(free.sum()), 1)
-    final_ident = identifiability(g, data, bore=b, rtol=rtol, max_sigma=max_sigma) if fixed is None else ident
+    # the analysis at the solution, reporting the parameters this fit actually held
+    final_ident = dataclasses.replace(identifiability(g, data, bore=b, rtol=rtol, max_sigma=max_sigma),
+                                      fixed=tuple(fix), free=tuple(nm for nm in names if nm not in fix))
     cov = cov_all[:21, :21]
     return Calibration(geometry=g, vector=geometry_vector(g), covariance=cov, sigma=np.sqrt(np.diag(cov)),
                        identifiability=final_ident,
