@@ -35,7 +35,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from kinematics import Geometry, forward, trilateration_jacobians
+from kinematics import Geometry, forward, laser_readings, lengths_from_lasers, trilateration_jacobians
 from kinematics.exceptions import TetracmmError
 from kinematics.linalg import inv3
 from kinematics.mechanism import PAIRS
@@ -150,7 +150,7 @@ def predict(g: Geometry, encoders, bore=None):
     """
     pose = forward(g, encoders, strict=True, check_limits=False)
     if bore is None or not np.any(bore):
-        return pose.tip, pose.lengths - g.dead_distance
+        return pose.tip, laser_readings(g, pose.lengths)
     p, v, o = pose.pivots, g.leg_directions, _bore_vectors(g, bore)
     d2 = np.sum((p[..., _I, :] - p[..., _J, :]) ** 2, -1)
     a = pose.lengths.copy()
@@ -175,7 +175,7 @@ def predict(g: Geometry, encoders, bore=None):
     vv[..., :, 2] *= np.sign(np.linalg.det(vv @ ut))[..., None]  # 3 points: proper rotation only
     r = vv @ ut
     tip = pm - np.einsum("...ij,...j->...i", r, qm)
-    return tip, a - g.dead_distance
+    return tip, laser_readings(g, a)
 
 
 def _bore_jacobian(g: Geometry, encoders, bore, h: float = 1e-6) -> np.ndarray:
@@ -218,7 +218,7 @@ def identification_jacobian(g: Geometry, encoders):
     dtip = d_dl @ dl + d_dp.reshape(n + (3, 9)) @ gp
     dlas = dl.copy()
     dlas[..., rows, 15 + rows] -= 1.0
-    return tip, l - g.dead_distance, np.concatenate([dtip, dlas], axis=-2)
+    return tip, laser_readings(g, l), np.concatenate([dtip, dlas], axis=-2)
 
 
 def measurement_jacobian(g: Geometry, encoders, lasers):
@@ -228,7 +228,7 @@ def measurement_jacobian(g: Geometry, encoders, lasers):
     """
     from kinematics import measure
 
-    m = measure(g, encoders, np.asarray(lasers) + g.dead_distance, mode="encoder")
+    m = measure(g, encoders, lengths_from_lasers(g, lasers), mode="encoder")
     d_dl, d_dp = trilateration_jacobians(m.tip, m.pivots, m.lengths)
     n = m.tip.shape[:-1]
     jac = d_dp.reshape(n + (3, 9)) @ _pivot_jacobian(encoders)

@@ -22,7 +22,7 @@ import numpy as np
 from errors.fitting import fit_line, fit_sphere
 from errors.identification import (PARAMETER_NAMES, CalibrationData, Calibration, calibrate,
                                    geometry_vector, predicted_tip_covariance, select_poses)
-from kinematics import Geometry, measure, trilateration_jacobians
+from kinematics import Geometry, lengths_from_lasers, measure, trilateration_jacobians
 
 from .calibration_machines import (CalibrationInputError,
                                    KinematicMachine, Readings, SimMachine, TruthMachine, admissible,
@@ -201,7 +201,7 @@ def full_calibration(machine: TruthMachine, *, poses: int = 40, pool: int = 400,
 
 def noise_floor(g: Geometry, readings: Readings, sigma_laser: float, sigma_encoder: float) -> np.ndarray:
     """Tip covariance (n, 3, 3) m^2 from the sensors' random noise alone (Eq 10, linear)."""
-    m = measure(g, readings.encoders, readings.lasers + g.dead_distance)
+    m = measure(g, readings.encoders, lengths_from_lasers(g, readings.lasers))
     d_dl, d_dp = trilateration_jacobians(m.tip, m.pivots, m.lengths)
     d_dz = np.einsum("...kij,ij->...ki", d_dp, g.motor_direction)
     return sigma_laser ** 2 * d_dl @ np.swapaxes(d_dl, -1, -2) + sigma_encoder ** 2 * d_dz @ np.swapaxes(d_dz, -1, -2)
@@ -218,7 +218,7 @@ class Evaluation:
 
 def evaluate(g: Geometry, readings: Readings) -> Evaluation:
     """Error of the encoder-mode measuring model with geometry ``g`` against the true tips."""
-    est = measure(g, readings.encoders, readings.lasers + g.dead_distance).tip
+    est = measure(g, readings.encoders, lengths_from_lasers(g, readings.lasers)).tip
     e = np.linalg.norm(est - readings.tip, axis=-1)
     return Evaluation(rms=float(np.sqrt(np.mean(e ** 2))), max=float(np.max(e)), errors=e)
 

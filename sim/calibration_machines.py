@@ -35,7 +35,7 @@ from typing import Protocol
 import numpy as np
 
 from errors.identification import CalibrationData, calibrate, geometry_from_vector, geometry_vector
-from kinematics import Geometry, forward, random_configurations
+from kinematics import Geometry, forward, home_pose, laser_readings, random_configurations
 from kinematics.exceptions import TetracmmError
 from kinematics.mechanism import limit_violations, singular_margin
 
@@ -117,7 +117,7 @@ class KinematicMachine:
         half = 0.5 * (nominal.motor_stroke[1] - nominal.motor_stroke[0])
         v[9:15] += rng.normal(0, t.eb / 3 / half, 6)
         v[15:18] += rng.normal(0, t.ed / (3 * np.sqrt(2)), 3)
-        l_home = forward(nominal, np.zeros(3), check_limits=False).lengths.mean()
+        l_home = home_pose(nominal).lengths.mean()
         v[18:21] += rng.normal(0, t.etheta / 3 / l_home, 3)
         truth = geometry_from_vector(nominal, v).with_changes(name=f"{nominal.name} (truth)")
         return cls(nominal, truth, sigma_cmm=MasterCMM.for_geometry(nominal).sigma,
@@ -133,7 +133,7 @@ class KinematicMachine:
         pose = forward(self.truth, z, strict=False, check_limits=False)
         if not np.all(pose.ok):
             raise CalibrationInputError(f"{int(np.sum(~pose.ok))} configurations have no solution")
-        enc, las = z.copy(), pose.lengths - self.truth.dead_distance
+        enc, las = z.copy(), laser_readings(self.truth, pose.lengths)
         if noise:
             enc = enc + self.rng.normal(0, self.sigma_encoder, enc.shape)
             las = las + self.rng.normal(0, self.sigma_laser, las.shape)
@@ -162,8 +162,11 @@ class SimMachine:
         from .machine import VirtualMachine
 
         self.nominal, self.perturbation = nominal, perturbation
+        if perturbation.seed is not None and seed == perturbation.seed:
+            raise CalibrationInputError(f"the noise seed {seed} equals the perturbation's draw seed: the "
+                                        "noise would repeat the drawn errors (use sim.seeding.independent_seeds)")
         self.vm = VirtualMachine(nominal, perturbation, seed=seed)
-        self.rng = np.random.default_rng(seed + 1) if rng is None else rng
+        self.rng = np.random.default_rng(independent_seeds(seed, 1, 7)[0]) if rng is None else rng
         self.master = MasterCMM.for_geometry(nominal, seed=int(self.rng.integers(2**31)))
         self.sigma_cmm = self.master.sigma
 
@@ -225,6 +228,6 @@ def pose_pool(g: Geometry, n: int, rng: np.random.Generator, *, span: float = 0.
 def held_out_poses(g: Geometry, n: int, rng: np.random.Generator, *, edge: float = 0.100) -> np.ndarray:
     """Motors (n, 3) m for n random tips in the paper's design cube (edge 100 mm about home)."""
     from kinematics import inverse
-    home = forward(g, np.zeros(3), check_limits=False).tip
+    home = home_pose(g).tip
     z, ok = inverse(g, home + rng.uniform(-edge / 2, edge / 2, (n, 3)), strict=False)
     return z[ok]
