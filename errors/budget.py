@@ -180,6 +180,7 @@ def error_budget(geometry, *, values: str = "design", mode: str = "encoder", ref
     sig = significance(am.jacobian[good], inputs)
     tight = tightening(am.jacobian[good], inputs, 0.5) if np.any(good) else []
     claim = paper_claim(state, reference=reference)
-    return Budget(values=values, mode=mode, reference=str(reference), seed=seed, indices=idx,
+    return Budget(values=values, mode=mode, reference=str(reference), seed=None if rng is not None else seed,
+                  indices=idx,
                   inputs=inputs, state=state, am=am, mc=mc, comparison=compare(am, mc, n_dig=n_dig),
                   significance=sig, tightening=tight, paper_claim=claim)

@@ -57,6 +57,10 @@ def run(args) -> int:
     g = load(args)
     if args.mc < 2:
         raise ValueError(f"--mc must be >= 2 trials, got {args.mc}")
+    if args.max_trials != 1_000_000 and not args.adaptive:
+        raise ValueError("--max-trials applies to --adaptive only")
+    if args.adaptive and args.max_trials < 20_000:
+        raise ValueError(f"--max-trials must be >= 20000 (two blocks of 10^4), got {args.max_trials}")
     progress = Progress("adaptive MC") if args.adaptive else None
     b = error_budget(g, values=args.values, mode=args.mode, reference=args.reference,
                      points=args.points, trials=10_000 if args.adaptive else args.mc,
@@ -138,8 +142,8 @@ def _print(b) -> None:
     if b.tightening:
         t = b.tightening[0]
         print(f"\ntighten first: {t.source}. Halving it takes the mean volumetric 3 sigma from "
-              f"{_f(t.mean_before, sc, 1)} to {_f(t.mean_after, sc, 1)} {u} ({-100 * t.reduction:.1f} %), "
-              f"the worst point from {_f(t.max_before, sc, 1)} to {_f(t.max_after, sc, 1)} {u}.")
+              f"{t.mean_before * sc:.1f} to {t.mean_after * sc:.1f} {u} ({-100 * t.reduction:.1f} %), "
+              f"the worst point from {t.max_before * sc:.1f} to {t.max_after * sc:.1f} {u}.")
         rest = ", ".join(f"{x.source} {-100 * x.reduction:.1f} %" for x in b.tightening[1:])
         if rest:
             print(f"  halving any other instead: {rest}")
