@@ -245,7 +245,8 @@ class InputModel:
         """Random parameter deviations, ``shape + (15,)``, from the input distribution.
 
         Only parameters with nonzero sigma consume random numbers (the others are 0), so
-        the stream depends on the seed and on which parameters are active.
+        the stream depends on the seed and on which parameters are active. Uniform inputs are
+        drawn per Table 1 source and summed (x_i from es and eb: a trapezoidal distribution).
         """
         if not isinstance(rng, np.random.Generator):
             raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
@@ -254,9 +255,11 @@ class InputModel:
         out = np.zeros(shape + (N_PARAMETERS,))
         if active.size == 0:
             return out
-        if self.distribution == "uniform":
-            e = self.epsilon[active]
-            out[..., active] = rng.uniform(-1.0, 1.0, size=shape + (active.size,)) * e
+        if self.distribution == "uniform":  # each source its own uniform: their sum, not one uniform
+            for eps in self.source_epsilon.values():
+                on = np.flatnonzero(eps > 0)
+                if on.size:
+                    out[..., on] += rng.uniform(-1.0, 1.0, size=shape + (on.size,)) * eps[on]
             return out
         zn = rng.standard_normal(size=shape + (active.size,))
         if np.array_equal(self.correlation, np.eye(N_PARAMETERS)):
