@@ -202,7 +202,9 @@ class Perturbation:
 
         * es: pivot offset, 3 components; eb: bore offset, 2 components across the leg;
           ep: probe offset, 3 components.
-        * em: gap = 2 |N(0, sigma)| (so half the gap, the carriage's lag, has scale sigma).
+        * em: gap = 2 |N(0, sigma)| (so half the gap, the carriage's lag, has rms sigma; at a fixed
+          approach side the lag has mean 0.80 sigma and spread 0.60 sigma across machines, where
+          the AM's z_i takes a zero-mean N(0, sigma^2): negligible beside ed in both tables).
         * ed: bias N(0, sigma); its random part is the laser noise.
         * ecos (common to the three lasers): tilt phi with r_home (1/cos phi - 1) = |N(0, sigma)|.
         * eab (common): offset = eab_offset along the runner x, reflector angle N(0, eab_angle/3),
