@@ -11,8 +11,8 @@ numpy, scipy and :mod:`kinematics` only: importing this package loads neither mu
 - :mod:`errors.validation`   AM vs MC: S1 §8, ellipsoid coverage, first-order failure
 - :mod:`errors.budget`       the whole budget at the 30 measuring points (``tetracmm budget``)
 
-Calibration helpers (:mod:`errors.fitting`, :mod:`errors.identification`) live here too and
-are imported by their module names.
+Calibration helpers (:mod:`errors.fitting`, :mod:`errors.identification`,
+:mod:`errors.pose_selection`) live here too and are imported by their module names.
 """
 
 from .analytic import (K95_3D, NONLINEARITY_LIMIT, AnalyticResult, analytic_model, coverage_factor,

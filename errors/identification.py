@@ -43,8 +43,7 @@ from kinematics.mechanism import PAIRS
 __all__ = ["PARAMETER_NAMES", "PARAMETER_SCALE", "FRAME_NAMES", "BORE_NAMES", "IdentificationError",
            "CalibrationData", "Identifiability", "Calibration", "geometry_vector",
            "geometry_from_vector", "predict", "identification_jacobian", "measurement_jacobian",
-           "identifiability", "calibrate", "observability_index", "select_poses",
-           "predicted_tip_covariance"]
+           "identifiability", "calibrate", "scaled_jacobian", "predicted_tip_covariance"]
 
 _LEGS = "abc"
 PARAMETER_NAMES = tuple([f"h{c}_{leg}" for leg in _LEGS for c in "xyz"]
@@ -254,7 +253,9 @@ def _frame_jacobian(tip) -> np.ndarray:
     return out
 
 
-def _scaled_jacobian(g, data: CalibrationData, frame: bool, bore=None):
+def scaled_jacobian(g, data: CalibrationData, frame: bool, bore=None):
+    """The identification Jacobian weighted by the sensors' sigmas and scaled to metre
+    equivalents (:data:`PARAMETER_SCALE`): ``(jac (6 n, p), names)``."""
     tip, las, jac = identification_jacobian(g, data.encoders)
     scale = PARAMETER_SCALE
     if bore is not None:
@@ -304,7 +305,7 @@ def identifiability(g: Geometry, data: CalibrationData, *, frame: bool = False, 
     against a free CMM frame, seen only through the second-order change of the motor-path
     scale). ``bore`` (6,) m adds the runner-bore offsets (:func:`predict`) at these values.
     """
-    jac, _ = _scaled_jacobian(g, data, frame, bore)
+    jac, _ = scaled_jacobian(g, data, frame, bore)
     if not use_lasers:
         jac = jac.reshape(len(data.encoders), 6, -1)[:, :3].reshape(-1, jac.shape[-1])
     names = PARAMETER_NAMES + (BORE_NAMES if bore is not None else ()) + (FRAME_NAMES if frame else ())
@@ -423,43 +424,3 @@ def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, bore_offset
                        residual_rms_laser=float(np.sqrt(np.mean(res[:, 3:] ** 2))),
                        chi2_per_dof=float(np.sum(sol.fun ** 2) / dof), nfev=int(sol.nfev),
                        bore=b, bore_sigma=None if b is None else np.sqrt(np.diag(cov_all)[21:]))
-
-
-def observability_index(g: Geometry, encoders, *, sigma_cmm: float, sigma_laser: float) -> float:
-    """Borm & Menq's O1: (prod of the scaled Jacobian's singular values)^(1/p) / sqrt(poses)."""
-    z = np.asarray(encoders, dtype=float)
-    data = CalibrationData(z, np.zeros_like(z), np.zeros_like(z), sigma_cmm, sigma_laser)
-    jac, _ = _scaled_jacobian(g, data, False)
-    sv = np.linalg.svd(jac, compute_uv=False)
-    return float(np.exp(np.mean(np.log(np.maximum(sv, 1e-300)))) / np.sqrt(len(z)))
-
-
-def select_poses(g: Geometry, candidates, n: int, *, sigma_cmm: float, sigma_laser: float,
-                 ridge: float = 1e-6) -> np.ndarray:
-    """Indices of ``n`` candidate poses (motors (m, 3) m) chosen greedily for D-optimality.
-
-    Each step adds the candidate that most increases ``log det(J^T J)`` of the scaled
-    identification Jacobian (the product of its singular values, hence :func:`observability_index`),
-    by the matrix determinant lemma ``det(M + J_k^T J_k) = det M det(I + J_k M^-1 J_k^T)``.
-    ``ridge`` (relative to the pool's mean information) regularises the first steps.
-    """
-    z = np.asarray(candidates, dtype=float)
-    if z.ndim != 2 or z.shape[1] != 3:
-        raise IdentificationError(f"candidates must have shape (m, 3), got {z.shape}")
-    if not 1 <= n <= len(z):
-        raise IdentificationError(f"cannot select {n} poses from {len(z)} candidates")
-    data = CalibrationData(z, np.zeros_like(z), np.zeros_like(z), sigma_cmm, sigma_laser)
-    jc = _scaled_jacobian(g, data, False)[0].reshape(len(z), 6, 21)
-    info = np.einsum("kri,krj->ij", jc, jc) / len(z)
-    m = ridge * np.trace(info) / 21 * np.eye(21)
-    chosen: list[int] = []
-    available = np.ones(len(z), dtype=bool)
-    for _ in range(n):
-        minv = np.linalg.inv(m)
-        gain = np.linalg.slogdet(np.eye(6) + jc @ minv @ np.swapaxes(jc, -1, -2))[1]
-        gain[~available] = -np.inf
-        k = int(np.argmax(gain))
-        chosen.append(k)
-        available[k] = False
-        m = m + jc[k].T @ jc[k]
-    return np.array(chosen)

@@ -21,7 +21,8 @@ import numpy as np
 
 from errors.fitting import fit_line, fit_sphere
 from errors.identification import (PARAMETER_NAMES, CalibrationData, Calibration, calibrate,
-                                   geometry_vector, predicted_tip_covariance, select_poses)
+                                   geometry_vector, predicted_tip_covariance)
+from errors.pose_selection import select_poses
 from kinematics import Geometry, lengths_from_lasers, measure, trilateration_jacobians
 
 from .calibration_machines import (CalibrationInputError,

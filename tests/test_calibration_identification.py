@@ -7,8 +7,8 @@ from kinematics import forward, load_geometry
 from errors.identification import (PARAMETER_NAMES, PARAMETER_SCALE, CalibrationData,
                                    IdentificationError, calibrate, geometry_from_vector,
                                    geometry_vector, identifiability, identification_jacobian,
-                                   measurement_jacobian, observability_index, predict,
-                                   select_poses)
+                                   measurement_jacobian, predict)
+from errors.pose_selection import observability_index, select_poses
 
 NOMINAL = load_geometry()
 SIG_CMM, SIG_LASER = 5e-6 / 3, 50e-6 / 3
