@@ -182,8 +182,12 @@ def _injections(geometry: Geometry, delta: float):
         for i, leg in enumerate(LEGS):
             off = np.zeros(3)
             off[c] = delta
+            where = axis
+            if axis == "z":  # along the motor path (z component 1): its height, as the models mean
+                off = delta * geometry.motor_direction[i]
+                where = "its motor path (z)"
             out[f"{axis}_{leg}"] = (Perturbation.of(inject("es", leg, offset=off)),
-                                    f"spherical joint {leg} centre moved {delta * 1e6:g} um along {axis}")
+                                    f"spherical joint {leg} centre moved {delta * 1e6:g} um along {where}")
     for leg in LEGS:
         out[f"l_{leg}"] = (Perturbation.of(inject("ed", leg, bias=delta)),
                            f"laser {leg} bias {delta * 1e6:g} um")

@@ -110,3 +110,14 @@ def test_reduced_validate_runs_and_passes(tmp_path, capsys):
 def test_validate_rejects_bad_arguments(capsys):
     assert main(["validate", "--machines", "3"]) == 2
     assert "--machines" in capsys.readouterr().err
+
+
+def test_column_check_holds_on_a_calibrated_like_machine(geometry, points):
+    """Sloped motor paths and unequal leg angles (what a calibration writes): still exact, and
+    the paper mode's computed heights still absorb a pivot error along the path."""
+    s = geometry.motor_direction.copy()
+    s[:, :2] = [[1e-3, -2e-3], [-1.5e-3, 0.5e-3], [2e-3, 1e-3]]
+    other = geometry.with_changes(motor_direction=s, leg_angles=geometry.leg_angles + [2e-4, -1e-4, 0.0])
+    check = column_check(other, points[:8])
+    assert check.passed, check.worst
+    assert check.worst["paper"]["z_a"] <= 1e-12 and check.worst["paper"]["z_c"] <= 1e-12
