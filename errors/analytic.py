@@ -135,7 +135,7 @@ def analytic_model(state: NominalState, inputs: InputModel, *, mode: str = "enco
     """
     j = jacobian(state, mode=mode, reference=reference) if jac is None else np.asarray(jac, float)
     with np.errstate(invalid="ignore", over="ignore"):
-        cov = propagate(j, inputs.covariance)
+        cov = propagate(j, inputs.covariance) + inputs.tip_covariance()
         sigma = np.sqrt(np.clip(np.diagonal(cov, axis1=-2, axis2=-1), 0.0, None))
         vol = 3.0 * np.sqrt(np.sum(sigma**2, axis=-1))
     finite = np.all(np.isfinite(cov), axis=(-2, -1))

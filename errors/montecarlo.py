@@ -119,7 +119,12 @@ def _evaluate(state, inputs, rng, m, mode, reference):
     """Deviations from the nominal tip, (m, n, 3), and ok (m, n)."""
     dx = inputs.draw(rng, (m,))[:, None, :]
     tip, ok = measured_tip(state, dx, mode=mode, reference=reference)
-    return tip - state.tip, ok
+    dev = tip - state.tip
+    if inputs.probe_epsilon > 0:  # the probe ball's offset: one per trial, as the other inputs
+        s = inputs.probe_sigma
+        dev = dev + (rng.uniform(-math.sqrt(3) * s, math.sqrt(3) * s, (m, 1, 3))
+                     if inputs.distribution == "uniform" else rng.normal(0.0, s, (m, 1, 3)))
+    return dev, ok
 
 
 def _block_stats(dev, ok, p, am_cov):

@@ -117,6 +117,10 @@ class InputModel:
         ``epsilon**2``. Used to split variance shares by source.
     label : str
         Where the values came from (``"design"``, ``"actual"``, ``"custom"``).
+    probe_epsilon : float
+        Table 1's probe error ep (m, per axis of the tip), the extra term kept out of the 15
+        parameters as in the paper; 0 (off) unless asked for. It adds ``probe_sigma^2 I`` to
+        the tip covariance and is the source ``"ep"``.
     """
 
     epsilon: np.ndarray
@@ -124,6 +128,7 @@ class InputModel:
     correlation: np.ndarray | None = None
     source_epsilon: Mapping[str, np.ndarray] | None = None
     label: str = "custom"
+    probe_epsilon: float = 0.0
 
     def __post_init__(self):
         eps = readonly(self.epsilon)
@@ -152,6 +157,8 @@ class InputModel:
         if not np.allclose(total, eps**2, rtol=1e-9, atol=0):
             raise InputError("source_epsilon squares must add up to epsilon**2 per parameter")
         object.__setattr__(self, "source_epsilon", src)
+        if not (math.isfinite(self.probe_epsilon) and self.probe_epsilon >= 0):
+            raise InputError(f"probe_epsilon must be finite and >= 0, got {self.probe_epsilon}")
 
     # ---- derived -------------------------------------------------------------------------
     @property
@@ -167,7 +174,17 @@ class InputModel:
 
     @property
     def sources(self) -> tuple:
-        return tuple(self.source_epsilon)
+        """Table 1 sources: those of the 15 parameters, then ``"ep"`` if the probe term is on."""
+        return tuple(self.source_epsilon) + (("ep",) if self.probe_epsilon > 0 else ())
+
+    @property
+    def probe_sigma(self) -> float:
+        """Standard uncertainty of the probe term per axis (m)."""
+        return self.probe_epsilon / (3.0 if self.distribution == "normal" else math.sqrt(3.0))
+
+    def tip_covariance(self) -> np.ndarray:
+        """(3, 3) m^2 added to the tip's covariance by the probe term (zero when off)."""
+        return self.probe_sigma**2 * np.eye(3)
 
     def source_fractions(self) -> np.ndarray:
         """(n_sources, 15): each source's fraction of each parameter's variance (columns sum to 1,
@@ -183,11 +200,11 @@ class InputModel:
 
     # ---- construction --------------------------------------------------------------------
     @classmethod
-    def from_table(cls, geometry, values: str = "design", *, correlation=None) -> "InputModel":
+    def from_table(cls, geometry, values: str = "design", *, correlation=None, probe: bool = False) -> "InputModel":
         """From a Table 1 column of the machine file (``"design"`` or ``"actual"``).
 
         See the module docstring for the mapping. ``etheta`` is divided by the mean home
-        leg length to give radians.
+        leg length to give radians. ``probe`` adds the probe error ep as an extra tip term.
         """
         from kinematics import home_pose
 
@@ -215,7 +232,7 @@ class InputModel:
         }
         eps = np.sqrt(sum(v**2 for v in src.values()))
         return cls(epsilon=eps, distribution=t.distribution, correlation=correlation,
-                   source_epsilon=src, label=values)
+                   source_epsilon=src, label=values, probe_epsilon=t.ep if probe else 0.0)
 
     @classmethod
     def from_covariance(cls, covariance, *, label: str = "custom") -> "InputModel":
@@ -231,10 +248,12 @@ class InputModel:
 
     def scaled(self, source: str, factor: float) -> "InputModel":
         """A copy with one source's epsilon multiplied by ``factor`` (e.g. 0.5: "halve it")."""
-        if source not in self.source_epsilon:
+        if source not in self.sources:
             raise InputError(f"unknown source {source!r}; have {self.sources}")
         if not (math.isfinite(factor) and factor >= 0):
             raise InputError(f"factor must be finite and >= 0, got {factor}")
+        if source == "ep":
+            return dataclasses.replace(self, probe_epsilon=self.probe_epsilon * factor)
         src = dict(self.source_epsilon)
         src[source] = src[source] * factor
         eps = np.sqrt(sum(v**2 for v in src.values()))

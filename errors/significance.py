@@ -37,7 +37,7 @@ class Significance:
     Attributes
     ----------
     parameter_variance : (*S, 4, 15) m^2   contributions to var x, y, z and their sum
-    source_variance : (*S, 4, n_src) m^2
+    source_variance : (*S, 4, n_src) m^2  (the last column is ``"ep"`` when the probe term is on)
     total_variance : (*S, 4) m^2
     sources : tuple of str
     """
@@ -49,7 +49,7 @@ class Significance:
 
     @property
     def parameter_share(self) -> np.ndarray:
-        """(*S, 4, 15), sums to 1 over the last axis."""
+        """(*S, 4, 15), sums to 1 over the last axis (less the probe's share, if it is on)."""
         return self.parameter_variance / self.total_variance[..., None]
 
     @property
@@ -93,7 +93,10 @@ def significance(jac, inputs: InputModel) -> Significance:
         pv = np.concatenate([c, c.sum(axis=-2, keepdims=True)], axis=-2)
         frac = inputs.source_fractions()  # (n_src, 15)
         sv = np.einsum("...aq,sq->...as", pv, frac)
-        total = pv.sum(axis=-1)
+        if inputs.probe_epsilon > 0:  # the probe term: sigma_p^2 on each axis, 3 sigma_p^2 in all
+            probe = inputs.probe_sigma**2 * np.array([1.0, 1.0, 1.0, 3.0])
+            sv = np.concatenate([sv, np.broadcast_to(probe, sv.shape[:-1])[..., None]], axis=-1)
+        total = sv.sum(axis=-1)
     return Significance(parameter_variance=pv, source_variance=sv, total_variance=total,
                         sources=inputs.sources)
 
@@ -122,7 +125,7 @@ class Tightening:
 
 
 def _vol(jac, inputs):
-    cov = propagate(jac, inputs.covariance)
+    cov = propagate(jac, inputs.covariance) + inputs.tip_covariance()
     v = 3.0 * np.sqrt(np.trace(cov, axis1=-2, axis2=-1))
     return v[np.isfinite(v)]
 
@@ -137,7 +140,7 @@ def tightening(jac, inputs: InputModel, factor: float = 0.5) -> list:
         base = _vol(j, inputs)
         out = []
         for s in inputs.sources:
-            if not np.any(inputs.source_epsilon[s] > 0):
+            if not (inputs.probe_epsilon > 0 if s == "ep" else np.any(inputs.source_epsilon[s] > 0)):
                 continue
             v = _vol(j, inputs.scaled(s, factor))
             out.append(Tightening(s, factor, float(base.mean()), float(v.mean()), float(base.max()),
@@ -155,7 +158,8 @@ def epsilon_for_sigma(jac, inputs: InputModel, source: str, target_sigma, axis: 
     j = np.asarray(jac, dtype=float)
 
     def mean_var(t):
-        cov = propagate(j, inputs.scaled(source, t).covariance)
+        scaled = inputs.scaled(source, t)
+        cov = propagate(j, scaled.covariance) + scaled.tip_covariance()
         return float(np.nanmean(cov[..., axis, axis]))
 
     v0, v1 = mean_var(0.0), mean_var(1.0)
@@ -163,4 +167,4 @@ def epsilon_for_sigma(jac, inputs: InputModel, source: str, target_sigma, axis: 
     if need < v0 or v1 <= v0:
         return float("nan")
     t = np.sqrt((need - v0) / (v1 - v0))
-    return float(t * np.max(inputs.source_epsilon[source]))
+    return float(t * (inputs.probe_epsilon if source == "ep" else np.max(inputs.source_epsilon[source])))

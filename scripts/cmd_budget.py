@@ -30,6 +30,8 @@ def register(sub) -> None:
                    help="adaptive Monte Carlo of GUM S1 §7.9 (blocks of 10^4, n_dig = 2)")
     p.add_argument("--max-trials", type=int, default=1_000_000, metavar="M",
                    help="adaptive mode: stop after this many trials (default 10^6)")
+    p.add_argument("--probe", action="store_true",
+                   help="add the probe error ep of Table 1 as an extra tip term (the paper leaves it out)")
     p.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
     p.add_argument("--json", action="store_true", help="JSON in SI units")
     p.add_argument("--png", metavar="DIR", help="write fig12_volumetric.png and fig13_am_vs_mc.png here")
@@ -65,7 +67,7 @@ def run(args) -> int:
     b = error_budget(g, values=args.values, mode=args.mode, reference=args.reference,
                      points=args.points, trials=10_000 if args.adaptive else args.mc,
                      adaptive=args.adaptive, seed=args.seed, max_trials=args.max_trials,
-                     progress=progress)
+                     probe=args.probe, progress=progress)
     if progress is not None:
         progress.close()
     figs = []

@@ -181,7 +181,9 @@ def points30_experiment(geometry: Geometry, points, *, table: str = "actual", se
     qs = VirtualMachine(geometry, pert, seed=noise_seed).measure(motors, random=True)
     micro = qs.estimate(geometry, mode).tip
     master = MasterCMM.for_geometry(geometry, seed=cmm_seed).measure(qs.tip_true)
-    budget = error_budget(geometry, values=table, mode=mode, points=tips, trials=mc_trials, seed=mc_seed)
+    # the machine has a probe ball too: its error ep is the AM's extra tip term here
+    budget = error_budget(geometry, values=table, mode=mode, points=tips, trials=mc_trials, seed=mc_seed,
+                          probe=True)
     am_vol, mc_vol = budget.am.volumetric_3sigma, budget.mc.volumetric_3sigma
     diff = np.linalg.norm(micro - master, axis=-1)
     return Points30(table=table, mode=mode, seed=seed, tips=tips, tip_true=qs.tip_true, micro_cmm=micro,
