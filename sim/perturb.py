@@ -24,6 +24,7 @@ from typing import Mapping
 import numpy as np
 
 from kinematics import LEGS, Geometry, home_pose, laser_readings
+from kinematics.geometry import readonly
 
 from . import edits
 
@@ -97,9 +98,7 @@ def _param(source, name, value) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.shape != shape or not np.all(np.isfinite(a)):
         raise ValueError(f"{source}.{name} must have shape {shape} and be finite, got {value!r}")
-    a = a.copy()
-    a.setflags(write=False)
-    return a
+    return readonly(a)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
