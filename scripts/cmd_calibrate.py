@@ -103,7 +103,7 @@ def run(args) -> int:
               f"{s['rms_after_paper_m_median'] * um:.2f} um, full {s['rms_after_full_m_median'] * um:.3f} um (medians); "
               f"reduction median {s['reduction_full_vs_nominal_median']:.1f}x, min {s['reduction_full_vs_nominal_min']:.1f}x; "
               f"noisy/floor median {s['noisy_over_floor_median']:.3f}; normalised-error variance "
-              f"{s['normalised_variance']:.3f}, chi2 mean {s['chi2_mean']:.2f} (21 dof)")
+              f"{s['normalised_variance']:.3f}, chi2 mean {s['chi2_mean']:.2f} ({s['chi2_dof']:g} dof)")
     if args.out:
         print(f"calibrated machine written to {args.out}")
     return 0
