@@ -21,7 +21,10 @@ sites and the balls m_i; the run-out, which depends on the rotation the solve fi
 point around the solve (solve, set the run-out at the solved rotation, solve again, until the
 run-out changes by less than :data:`RUNOUT_TOL`: micrometres of run-out converge in two or three
 solves); after the sensors the lasers' readings get their linearity error. Quasi-static runs
-only (a dynamic run does not hold them).
+only (a dynamic run does not hold them). On the elastic frame the same edits wrap its equilibrium
+solve; each joint's run-out is taken at its own runner's rotation (the frame's rotation times its
+leg's bend, ~0.3 mrad: a few tens of nanometres of run-out at the profiles' 10 deg shortest
+wavelength), which on the rigid frame is the frame's.
 """
 
 from __future__ import annotations
@@ -166,6 +169,15 @@ class ComponentErrors:
             return np.zeros(w.shape[:-1] + (3, 3))
         return np.stack([p[i](w) for i in range(3)], axis=-2)
 
+    def joint_runout(self, rotations) -> np.ndarray:
+        """Run-out (..., 3, 3) m of the three joints, each at its own rotation vector: ``rotations``
+        (..., 3 joints, 3) rad (the elastic frame: each joint turns with its runner)."""
+        p = self.profiles.get("runout")
+        w = np.asarray(rotations, dtype=float)
+        if p is None:
+            return np.zeros(w.shape)
+        return np.stack([p[i](w[..., i, :]) for i in range(3)], axis=-2)
+
     def linearity(self, readings) -> np.ndarray:
         """Linearity error (..., 3) m of the three lasers at their readings (..., 3) m."""
         p = self.profiles.get("linearity")
@@ -208,7 +220,14 @@ class ComponentHook:
         self.has_linearity = "linearity" in comp.profiles
         self.fq = lay.frame_q
         home = np.asarray(m.qpos0[self.fq + 3:self.fq + 7], float)
-        self.home_conj = home * np.array([1.0, -1.0, -1.0, -1.0])
+        conj = np.array([1.0, -1.0, -1.0, -1.0])
+        self.home_conj = home * conj
+        # the elastic frame: each joint turns with its runner, i.e. with its leg body (the frame's
+        # rotation times the leg's bend); home: the frame at home, the hinges straight
+        el = getattr(lay, "elastic", None)
+        self.leg_body = None if el is None else np.asarray(el.leg_body, int)
+        self.leg_home_conj = None if el is None else np.stack(
+            [quat_multiply(home, m.body_quat[b]) * conj for b in self.leg_body])
         self.k = 0
         self.base_piv = self.base_ball = self.guided = None
         self.now = np.zeros((3, 3))
@@ -228,6 +247,20 @@ class ComponentHook:
         """The joints' rotation: the frame's rotation vector from home (3,) rad."""
         return rotation_vector(quat_multiply(self.d.qpos[self.fq + 3:self.fq + 7], self.home_conj))
 
+    def joint_rotations(self) -> np.ndarray:
+        """Each joint's rotation vector from home (3 joints, 3) rad: the frame's on the rigid frame,
+        its runner's (the leg body's world orientation, after the solve's kinematics) on the
+        elastic frame."""
+        if self.leg_body is None:
+            return np.broadcast_to(self.rotation(), (3, 3))
+        xq = self.d.xquat
+        return np.stack([rotation_vector(quat_multiply(xq[b], c)) for b, c in zip(self.leg_body, self.leg_home_conj)])
+
+    def _runout_now(self) -> np.ndarray:
+        if self.leg_body is None:
+            return self.comp.runout(self.rotation())
+        return self.comp.joint_runout(self.joint_rotations())
+
     def solve(self, work, njinv, has) -> tuple[float, int]:
         """The configuration's solve, with the run-out's fixed point around it: ``(residual, iterations)``."""
         res, it = work.solve(njinv, has)
@@ -236,7 +269,7 @@ class ComponentHook:
             return res, it
         m = self.m
         for n in range(_MAX_FIXED_POINT):
-            ro = self.comp.runout(self.rotation())
+            ro = self._runout_now()
             if np.max(np.abs(ro - self.now)) <= RUNOUT_TOL:
                 self.fixed_point = n
                 return res, it
@@ -246,7 +279,7 @@ class ComponentHook:
                 edits.joint_runout(m, self.ids, leg, ro[i])
             res, more = work.solve(njinv, has)
             it += more
-        change = np.max(np.abs(self.comp.runout(self.rotation()) - self.now))
+        change = np.max(np.abs(self._runout_now() - self.now))
         raise SimError(f"the run-out fixed point did not converge in {_MAX_FIXED_POINT} solves (last change "
                        f"{change:.3g} m)")
 

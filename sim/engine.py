@@ -25,7 +25,9 @@ A perturbation's real guides, joints and lasers (``Perturbation.components``,
 :mod:`sim.components`) depend on the configuration: :class:`~sim.components.ComponentHook` writes
 the guide offsets at each configuration's motor coordinates before its solve, iterates the
 joints' run-out to a fixed point around it (the run-out depends on the rotation the solve finds)
-and adds the lasers' linearity to the readings.
+and adds the lasers' linearity to the readings. On the elastic frame both are the same edits of
+the same fields around its equilibrium solve (the hinge springs follow the free length that the
+expansion and the guides change: :mod:`sim.equilibrium` evaluates them at the current state).
 
 The configuration solve is one function with a preallocated workspace (:class:`Layout`:
 rows, free DOFs, site pairs) that returns ``(residual, iterations)``: the elastic frame's
@@ -169,13 +171,6 @@ class Engine:
         import mujoco
 
         temperature = check_temperature(temperature)
-        if getattr(perturbation, "components", None) is not None and self.layout.elastic is not None:
-            raise SimInputError("the real guides, joints and lasers on the elastic frame are not modelled (their hook "
-                                "solves the rigid loop closure): use frame='rigid'")
-        if temperature is not None and self.layout.elastic is not None:
-            raise SimInputError("a temperature field on the elastic frame is not modelled (its hinge springs and "
-                                "spring references would not follow the expansion): use frame='rigid'")
-
         m, lay = self.model, self.layout
         for k, v in self.template.fields.items():
             getattr(m, k)[:] = v

@@ -206,8 +206,8 @@ class VirtualMachine:
     temperature : kinematics.TemperatureField, optional
         The machine's temperature field (K above the machine file's reference temperature;
         None: at the reference): every part expands by alpha L dT at its temperature, written
-        into the model per configuration (:mod:`sim.thermal`; quasi-static measurements of the
-        rigid frame only).
+        into the model per configuration (:mod:`sim.thermal`; quasi-static measurements, either
+        frame: on the elastic one the hinge springs follow the free length the expansion changes).
 
     Attributes
     ----------

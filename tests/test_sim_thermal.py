@@ -211,10 +211,75 @@ def test_bad_thermal_input_raises(geometry):
         run_trajectory(vm, traj)
 
 
-def test_elastic_frame_refuses_a_temperature_field():
-    """The elastic frame's hinge springs do not follow an expansion: the combination is refused."""
-    from kinematics import TemperatureField
-    from sim import SimInputError, VirtualMachine
+@pytest.mark.parametrize("field", [UNIFORM, GRADIENT], ids=["uniform", "gradient"])
+def test_the_elastic_frame_holds_each_expansion(geometry, motors, field):
+    """The elastic frame's compiled model takes the same thermal edits (each part alpha L dT to 1e-12
+    relative, restored exactly), and its weightless equilibrium (hinges straight) carries each
+    expansion as the rigid frame does: pivots, reflectors, laser readings."""
+    tmpl = template(geometry, frame="elastic")
+    eng = Engine(tmpl)
+    eng.load(Perturbation.none())
+    m0 = eng.model
+    tips = kin.forward(geometry, motors).tip
+    plan = thermal_plan(m0, tmpl.ids, geometry, field, motors, tips, np.zeros(len(motors)))
+    want = _expected(geometry, field, motors, tips)
+    ids = plan.ids
+    for k in range(len(motors)):
+        m = copy.copy(m0)
+        plan.write(m, k)
+        dl = m.body_pos[ids["leg"]] - m0.body_pos[ids["leg"]]  # the leg body carries its hinge: the root moves
+        assert _rel(np.sum(dl * geometry.leg_directions, -1), want["hub"][k]) <= REL
+        dr = m.geom_pos[ids["reflector"]] - m0.geom_pos[ids["reflector"]]
+        assert _rel(dr[:, 2], want["leg"][k]) <= REL
+        ds = m.site_pos[ids["laser"]] - m0.site_pos[ids["laser"]]
+        assert _rel(-ds[:, 2], want["mount"][k]) <= REL
+        assert _rel(np.linalg.norm(m.jnt_axis[ids["motor"]], axis=-1) - 1.0, want["guide_scale"][k]) <= REL
+        plan.restore(m)
+        for name in ("body_pos", "jnt_axis", "geom_pos", "site_pos"):
+            assert np.array_equal(getattr(m, name), getattr(m0, name)), name
+    from sim.statics import equilibria
 
-    with pytest.raises(SimInputError, match="elastic frame"):
-        VirtualMachine(frame="elastic", temperature=TemperatureField(offset=1.0))
+    vm = VirtualMachine(geometry, frame="elastic", temperature=field)
+    for k in (0, 7):
+        q = equilibria(vm, motors[k], gravity=False)
+        want = _expected(geometry, field, motors[k], tips[k])
+        shift = q.pivots[0] - geometry.pivots(motors[k])
+        assert _rel(shift[:, 2], want["guide"][0]) <= REL
+        refl = np.array([vm.data.geom_xpos[vm.model.geom(f"reflector_{l}").id] for l in kin.LEGS])
+        nominal = geometry.dead_distance - geometry.physics.laser_setback - 0.001
+        assert _rel(np.linalg.norm(refl - q.tip[0], axis=-1) - nominal, want["hub"][0] + want["leg"][0]) <= REL
+        grown = np.linalg.norm(q.pivots[0] - q.tip[0], axis=-1) - q.lasers[0] - geometry.dead_distance
+        assert _rel(grown, want["hub"][0] + want["leg"][0] + want["mount"][0]) <= 1e-11
+        assert q.loop_residual.max() <= 1e-12 and q.step.max() <= 1e-12
+        assert np.max(np.abs(vm.data.qpos[vm.template.layout.elastic.hinge_q])) <= 1e-12  # straight
+
+
+def test_the_elastic_twin_without_load_is_the_rigid_twin_with_field_and_components(geometry, motors):
+    """A temperature field, Table 1's systematic parts and the real guides, joints and lasers on
+    both frames: with gravity and force off the elastic frame's equilibrium (hinges straight) is the
+    rigid frame's loop closure, tip and readings to 1e-12 m; with gravity on its equilibrium
+    closes to 1e-12 m too and sags by the frame's ~0.1 mm. Fails if either edit were missing on
+    one frame (the field and the components move the tip by micrometres, checked)."""
+    from sim import ComponentErrors
+    from sim.statics import equilibria
+
+    field = TemperatureField(offset=0.4, gradient=(0.3, -0.2, 0.5), drift=1e-4)
+    pert = Perturbation.draw(geometry, "design", seed=3).with_components(ComponentErrors.draw(geometry, 3))
+    times = np.linspace(0.0, 300.0, len(motors))
+    rigid = VirtualMachine(geometry, pert, temperature=field).measure(motors, random=False, approach=1, time=times)
+    plain = VirtualMachine(geometry, Perturbation.draw(geometry, "design", seed=3)).measure(
+        motors, random=False, approach=1)
+    assert np.max(np.abs(rigid.tip_true - plain.tip_true)) > 1e-6 and np.max(np.abs(rigid.lasers - plain.lasers)) > 1e-6
+    vm = VirtualMachine(geometry, pert, frame="elastic", temperature=field)
+    prep = vm.template.prepare(motors)
+    from sim.statics import _gravity
+
+    with _gravity(vm.model, False):
+        raw, _, _ = vm.engine.measure(prep, random=False, approach=1, time=times)
+    assert np.max(np.abs(raw["sensordata"][:, vm.template.layout.tip_sensor:][:, :3] - rigid.tip_true)) <= 1e-12
+    assert np.max(np.abs(raw["sensordata"][:, vm.template.layout.las] - rigid.lasers)) <= 1e-12
+    assert np.max(np.abs(raw["pivots"] - rigid.pivots_true)) <= 1e-12
+    assert raw["residual"].max() <= 1e-12 and raw["step"].max() <= 1e-12
+    loaded = equilibria(vm, motors)  # gravity on: the equilibrium with the field and the components
+    assert loaded.loop_residual.max() <= 1e-12 and loaded.step.max() <= 1e-12
+    assert 5e-5 < np.max(np.linalg.norm(loaded.tip - rigid.tip_true, axis=-1)) < 3e-4
