@@ -39,6 +39,10 @@ def register(sub) -> None:
     add_sources_argument(p, "the ensembles' sources: table (Table 1's, machines and AM; default) or all (every machine "
                         "also holds its guides' straightness and pitch/yaw, joints' run-out, lasers' linearity and a "
                         "temperature field from the thermal epsilons; the AM the same sources)")
+    p.add_argument("--elastic-machines", type=int_at_least(0), default=None, metavar="M",
+                   help="machines of each ensemble on the elastic-thermal twin (with --sources all; default "
+                        "sim.validation.ELASTIC_MACHINES = 200, a reduced run: its equilibria cost ~4x the rigid "
+                        "twin's loop closures; 500 for the full one; 0 leaves them out)")
     p.add_argument("--json", action="store_true", help="print validation.json on stdout too")
     add_executor_arguments(p)
     p.set_defaults(run=run)
@@ -53,8 +57,12 @@ def run(args) -> int:
         raise UsageError(f"--configurations must be >= 1, got {args.configurations}")
     if args.mc < 100:
         raise UsageError(f"--mc must be >= 100, got {args.mc}")
+    if args.elastic_machines is not None and 0 < args.elastic_machines < 10:
+        raise UsageError(f"--elastic-machines must be 0 or >= 10, got {args.elastic_machines}")
+    if args.elastic_machines is not None and args.sources != "all":
+        raise UsageError("--elastic-machines needs --sources all (the elastic-thermal twin holds every source)")
     from kinematics import compute_workspace, measuring_points
-    from sim.validation import run_validation
+    from sim.validation import ELASTIC_MACHINES, run_validation
 
     from .report_validation import headline_table, render_report
 
@@ -83,7 +91,9 @@ def run(args) -> int:
         result = run_validation(g, machines=args.machines, seed=args.seed, points=points,
                                 configurations=args.configurations, mc_trials=args.mc, modes=modes,
                                 executor=parallel, progress=progress, points30=p30_task,
-                                en_machines=args.en_machines, sources=args.sources)
+                                en_machines=args.en_machines, sources=args.sources,
+                                elastic_machines=ELASTIC_MACHINES if args.elastic_machines is None
+                                else args.elastic_machines)
         ws = ws_task.result() if ws_task is not None else compute_workspace(
             g, progress=lambda d, t: progress("workspace (Fig 10)", d, t))
         for bar in bars.values():

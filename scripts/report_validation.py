@@ -59,6 +59,13 @@ def headline_table(v) -> str:
         rows.append(f"| ensemble, {e.values} values{every}, {e.mode} mode ({e.machines} machines{judged}) | σ_sim/σ_AM "
                     f"{lo_e:.3f} .. {hi_e:.3f}{beside} | every simultaneous {100 * e.confidence:g} % interval contains 1 | "
                     f"{_mark(e.passed)} |")
+    for e in getattr(v, "elastic_ensembles", ()):
+        lo_e, hi_e = e.model.ratio_range
+        judged = "" if e.model.judged is None else f", {int(e.model.judged.sum())} points where its first order holds"
+        rows.append(f"| ensemble, {e.values} values, all sources, elastic-thermal twin, {e.mode} mode ({e.machines} "
+                    f"machines{judged}: the elastic frame under gravity, its tubes drawn, estimates compensated) | "
+                    f"σ_sim/σ_AM {lo_e:.3f} .. {hi_e:.3f} | every simultaneous {100 * e.confidence:g} % interval "
+                    f"contains 1 | {_mark(e.passed)} |")
     for p in v.points30_modes or (v.points30,):
         lo, hi = p.chi2_interval
         rows.append(f"| 30-point experiment ({p.values} values, {p.mode} mode) | χ² of micro-CMM − master {p.chi2:.1f} "

@@ -389,8 +389,8 @@ def quasi_static(layout, motors, raw) -> QuasiStatic:
 
 def measure_perturbed(geometry: Geometry, perturbation: Perturbation, motors, *, seed: int = 0,
                       random: bool = True, approach=None, tol: float = 1e-12, temperature=None,
-                      time=None) -> QuasiStatic:
-    """``VirtualMachine(geometry, perturbation, seed=seed, temperature=temperature).measure(motors,
+                      time=None, frame: str = "rigid") -> QuasiStatic:
+    """``VirtualMachine(geometry, perturbation, seed=seed, temperature=temperature, frame=frame).measure(motors,
     ..., time=time)`` on the process's shared engine of the perturbation's structure (no model
     copy, no ``MjData`` per machine): the path of the ensembles, the same numbers. ``motors`` (n, 3) m."""
     from .engine import Engine, structure_of, template
@@ -398,7 +398,7 @@ def measure_perturbed(geometry: Geometry, perturbation: Perturbation, motors, *,
     z = np.atleast_2d(np.asarray(motors, dtype=float))
     if z.shape[-1] != 3 or z.ndim != 2 or not np.all(np.isfinite(z)):
         raise SimInputError(f"motors must be finite with shape (n, 3), got {np.shape(motors)}")
-    tmpl = template(geometry, structure_of(perturbation))
+    tmpl = template(geometry, structure_of(perturbation), frame=frame)
     engine = Engine.shared(tmpl)
     engine.load(perturbation, temperature=temperature)
     raw, _, _ = engine.measure(tmpl.prepare(z), rng=np.random.default_rng(seed), random=random,

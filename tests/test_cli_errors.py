@@ -64,6 +64,8 @@ CASES = [
     ("validate-out-is-a-file", ["validate", "--out", str(FILE), "--machines", "10"], "--out"),
     ("validate-en-machines", ["validate", "--en-machines", "-1"], "--en-machines"),
     ("validate-sources", ["validate", "--sources", "most"], "--sources"),
+    ("validate-elastic-machines", ["validate", "--sources", "all", "--elastic-machines", "5"], "--elastic-machines"),
+    ("validate-elastic-machines-table", ["validate", "--elastic-machines", "20"], "--elastic-machines"),
     ("bench-repeat", ["bench", "--repeat", "0"], "--repeat"),
     ("acceptance-seed", ["acceptance", "--test", "probing", "--seed", "-1"], "--seed"),
     ("acceptance-no-test", ["acceptance"], "required: --test"),

@@ -107,15 +107,20 @@ def test_validate_sources_all(tmp_path, capsys):
 
     out = tmp_path / "val"
     code = main(["validate", "--out", str(out), "--machines", "30", "--points", "3", "--configurations", "20",
-                 "--mc", "1000", "--en-machines", "0", "--sources", "all", "--json"])
+                 "--mc", "1000", "--en-machines", "0", "--sources", "all", "--elastic-machines", "12", "--json"])
     data = json.loads(capsys.readouterr().out)
     assert code == 0 and data["passed"] is True and data["settings"]["sources"] == "all"
     for t in ("actual", "design"):
         assert data["checks"][f"ensemble, {t} values, all sources"] is True
         assert data["ensemble_summary"][t]["sources"] == "all"
+        for mode in ("encoder", "mechanism"):  # the elastic-thermal twin's, the mechanism mode added
+            assert data["checks"][f"ensemble, {t} values, all sources, elastic-thermal twin, {mode} mode"] is True
+    assert data["settings"]["elastic_machines"] == 12 and data["settings"]["elastic_modes"] == ["encoder", "mechanism"]
+    assert {e["summary"]["frame"] for e in data["elastic_ensembles"]} == {"elastic"}
     assert "ensemble, actual values" not in data["checks"]
     report = (out / "report.md").read_text()
     assert "ensemble, actual values, all sources" in report and "ensembles with all sources" in report
+    assert "elastic-thermal twin, mechanism mode (12 machines" in report
 
 
 def test_the_ensembles_inputs_leave_the_elastic_terms_out(geometry):
@@ -126,3 +131,59 @@ def test_the_ensembles_inputs_leave_the_elastic_terms_out(geometry):
     assert np.all(full.epsilon[INDEX.elastic] > 0) and not np.any(ens.epsilon[INDEX.elastic])
     others = np.delete(np.arange(len(full.epsilon)), INDEX.elastic)
     np.testing.assert_array_equal(ens.epsilon[others], full.epsilon[others])
+
+
+# ---- the elastic-thermal twin (frame="elastic") ---------------------------------------------------
+ELASTIC_MACHINES = 100
+
+
+@pytest.fixture(scope="module")
+def elastic_design(geometry, tips):
+    """100 elastic-thermal machines (tubes drawn, gravity on, compensated estimates), design values,
+    every source."""
+    return ensemble_errors(geometry, inverse(geometry, tips), values="design", machines=ELASTIC_MACHINES, seed=0,
+                           modes=("encoder", "mechanism"), sources="all", frame="elastic")
+
+
+def _softer(geometry, factor):
+    """The machine file with the tubes' modulus divided by ``factor``: a compliance model that much too soft."""
+    import dataclasses
+
+    legs = geometry.physics.legs
+    return geometry.with_changes(physics=dataclasses.replace(
+        geometry.physics, legs=dataclasses.replace(legs, youngs_modulus=legs.youngs_modulus / factor)))
+
+
+def test_the_elastic_thermal_ensemble_passes_and_a_wrong_compliance_model_fails(geometry, tips, elastic_design):
+    """On the elastic-thermal twin (design values, every source, the tubes drawn per machine) the AM with
+    the elastic terms passes in the encoder and the mechanism mode; the mechanism mode's AM with a
+    compliance model 3x too soft (its elastic columns ~3x) fails (measured at 200 machines and 30
+    points: sigma_sim/sigma_AM down to 0.58; the elastic terms left out: up to 1.26, fails too)."""
+    for mode in ("encoder", "mechanism"):
+        right = ensemble_check(geometry, tips, values="design", machines=ELASTIC_MACHINES, seed=0, mc_trials=2000,
+                               mode=mode, sources="all", frame="elastic", errors=elastic_design)
+        assert right.passed and right.frame == "elastic" and right.to_dict()["frame"] == "elastic"
+    model = ensemble_inputs(geometry, "design", "all", frame="elastic")
+    assert np.any(model.source_epsilon["youngs_modulus"]) and np.any(model.source_epsilon["wall"])
+    assert not np.any(ensemble_inputs(geometry, "design", "all").source_epsilon["youngs_modulus"])  # rigid: out
+    wrong = ensemble_check(_softer(geometry, 3.0), tips, values="design", machines=ELASTIC_MACHINES, seed=0,
+                           mc_trials=2000, mode="mechanism", sources="all", frame="elastic", errors=elastic_design)
+    assert not wrong.passed and wrong.model.ratio_range[0] < 0.8
+
+
+def test_elastic_thermal_machines_draw_their_tubes(geometry, tips):
+    """Each machine's tubes are drawn from its own stream (reproducible, the table's sigma), and the
+    elastic-thermal ensemble needs every source."""
+    from sim.validation import machine_tubes
+
+    seeds = task_seeds(5, 400, 1)
+    draws = np.array([[d["dE_rel"], d["dwall"]] for d in (machine_tubes(geometry, "design", s) for s, _ in seeds)])
+    assert machine_tubes(geometry, "design", seeds[0][0]) == dict(zip(("dE_rel", "dwall"), draws[0]))
+    t = geometry.error_table("design")
+    legs = geometry.physics.legs
+    sigma = np.array([t.standard_uncertainty(legs.youngs_modulus_epsilon), t.standard_uncertainty(legs.wall_epsilon)])
+    assert np.all(np.abs(draws.std(axis=0) / sigma - 1.0) < 0.15)
+    with pytest.raises(SimInputError, match="sources"):
+        ensemble_errors(geometry, inverse(geometry, tips), values="design", machines=10, seed=0, frame="elastic")
+    with pytest.raises(SimInputError, match="frame"):
+        ensemble_inputs(geometry, "design", "all", frame="bendy")

@@ -63,7 +63,7 @@ from kinematics import (MODES, PAPER_GAIN_LIMIT, Geometry, forward, inverse, len
 from .. import VirtualMachine
 from ..statics import equilibria, twin_compliance
 
-__all__ = ["ElasticCheck", "elastic_check", "COMPLIANCE_LIMIT", "EQUILIBRIUM_LIMIT", "COMPENSATION_LIMIT",
+__all__ = ["ElasticCheck", "elastic_check", "tubes_changed", "COMPLIANCE_LIMIT", "EQUILIBRIUM_LIMIT", "COMPENSATION_LIMIT",
            "ElasticColumnCheck", "elastic_column_check", "ELASTIC_COLUMN_DELTA", "ELASTIC_COLUMN_LIMIT"]
 
 COMPLIANCE_LIMIT = 0.01  # twin vs closed form, relative (spectral norm), every measuring point
@@ -111,14 +111,17 @@ class ElasticColumnCheck:
                 "passed_by_parameter": self.passed_by_parameter}
 
 
-def _tubes_changed(geometry: Geometry, name: str, value: float) -> Geometry:
-    """The machine with its tubes as the truth of ``name`` = ``value`` (model - truth)."""
+def tubes_changed(geometry: Geometry, delta: dict) -> Geometry:
+    """The machine with its tubes as the truth of the elastic terms ``delta`` ({"dE_rel": relative,
+    "dwall": m}, model - truth; a missing one 0): E (1 - dE_rel), wall - dwall."""
     legs = geometry.physics.legs
-    if name == "dE_rel":
-        legs = dataclasses.replace(legs, youngs_modulus=legs.youngs_modulus * (1.0 - value))
-    else:
-        legs = dataclasses.replace(legs, wall=legs.wall - value)
+    legs = dataclasses.replace(legs, youngs_modulus=legs.youngs_modulus * (1.0 - float(delta.get("dE_rel", 0.0))),
+                               wall=legs.wall - float(delta.get("dwall", 0.0)))
     return geometry.with_changes(physics=dataclasses.replace(geometry.physics, legs=legs))
+
+
+def _tubes_changed(geometry: Geometry, name: str, value: float) -> Geometry:
+    return tubes_changed(geometry, {name: value})
 
 
 def elastic_column_check(geometry: Geometry, *, points=None, delta=None, modes=MODES,

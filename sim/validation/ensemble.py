@@ -31,9 +31,19 @@
     ``components`` names a subset of the component sources (the others left out of twin and AM),
     e.g. without the lasers' linearity, which holds 98 % of the variance with all sources.
     The elastic terms (the leg tubes' modulus and wall, what the compensation of the frame's
-    deflection gets wrong: :mod:`errors.elastic`) are left out of the AM (epsilon 0): the
-    ensemble's machines have the rigid frame, with no deflection to compensate; their columns are
-    judged on the elastic twin (:func:`sim.validation.elastic.elastic_column_check`).
+    deflection gets wrong: :mod:`errors.elastic`) are left out of the AM (epsilon 0) on the rigid
+    frame (``frame="rigid"``, the default): its machines have no deflection to compensate.
+
+    ``frame="elastic"`` (with ``sources="all"``): the elastic-thermal twin. Every machine is the
+    physical machine (:mod:`sim.elastic`, bearings as the machine file says, gravity on) whose
+    leg tubes are drawn too (:func:`machine_tubes`: the modulus and the wall from the machine
+    file's elastic epsilons, by the table's rule, its own stream), with its Table 1 parts,
+    guides, joints, lasers and temperature field as on the rigid frame; its estimates are
+    compensated for the frame's weight with the machine file's (nominal) tubes
+    (:func:`errors.compensation.compensated_measure`, at the twin's gravity), and the AM under
+    test keeps the elastic terms. The equilibrium solves cost about four loop closures (a machine
+    with all sources at the 30 points: :data:`ELASTIC_SECONDS_PER_MACHINE`, measured), so
+    ``validate`` runs it on fewer machines (:data:`sim.validation.run.ELASTIC_MACHINES`).
 
     The probe error ``ep`` is not drawn (it is kept out of the AM's parameters, as in the
     paper). The machines are measured in tasks of :data:`CHUNK_MACHINES`
@@ -51,17 +61,25 @@ from scipy import stats
 
 from errors import (EXTRA_SOURCES, SOURCE_SETS, InputModel, NominalState, analytic_model, monte_carlo,
                     reading_covariance)
+from errors.compensation import compensated_measure
+from errors.compliance import FrameModel
 from kinematics import Geometry, TemperatureField, draw_errors, inverse, lengths_from_lasers, measure
 
 from .. import (COMPONENT_SOURCES, SOURCES, Perturbation, SimInputError, chunks, independent_seeds, measure_perturbed,
                 task_seeds)
+from ..engine import template
+from .elastic import tubes_changed
 
 __all__ = ["EnsembleCheck", "ModelAgreement", "ensemble_check", "ensemble_errors", "machine_errors", "PendingErrors",
            "ratio_interval", "fused_weights", "machine_temperature",
-           "ensemble_inputs", "ENSEMBLE_SOURCES", "CHUNK_MACHINES"]
+           "ensemble_inputs", "ENSEMBLE_SOURCES", "CHUNK_MACHINES", "machine_tubes", "ENSEMBLE_FRAMES"]
 
 ENSEMBLE_SOURCES = tuple(s for s in SOURCES if s not in ("ep", "motor_path"))
 _THERMAL_KEY = 0x7468726D  # the temperature field's stream of a machine's draw seed ("thrm")
+_TUBE_KEY = 0x74756265  # the leg tubes' stream of a machine's draw seed ("tube")
+#: the frames an ensemble's machines can have: the rigid twin (the geometric model's machine) or the
+#: elastic-thermal twin (the physical machine, sources="all" only)
+ENSEMBLE_FRAMES = ("rigid", "elastic")
 CHUNK_MACHINES = 25  # machines per task (fixed: the tasks, and so the numbers, do not depend on the workers)
 
 
@@ -128,6 +146,7 @@ class EnsembleCheck:
     model: ModelAgreement  # the AM under test
     variants: dict  # label -> ModelAgreement (findings)
     sources: str = "table"  # errors.SOURCE_SETS: Table 1's sources, or "all" (components and temperature too)
+    frame: str = "rigid"  # the machines' frame: "rigid", or "elastic" (the elastic-thermal twin)
 
     @property
     def passed(self) -> bool:
@@ -148,7 +167,8 @@ class EnsembleCheck:
 
     def to_dict(self) -> dict:
         out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in
-               (("values", self.values), ("sources", self.sources), ("mode", self.mode), ("machines", self.machines),
+               (("values", self.values), ("sources", self.sources), ("frame", self.frame), ("mode", self.mode),
+                ("machines", self.machines),
                 ("seed", self.seed),
                 ("confidence", self.confidence), ("sim_sigma", self.sim_sigma), ("sim_mean", self.sim_mean))}
         out.update(passed=self.passed, model=self.model.to_dict(),
@@ -157,6 +177,13 @@ class EnsembleCheck:
 
 
 _TABLE_KEY = {"design": 1, "actual": 2}  # the two ensembles of one seed draw different machines
+
+
+def _check_frame(frame: str, source_set: str) -> None:
+    if frame not in ENSEMBLE_FRAMES:
+        raise SimInputError(f"frame must be one of {ENSEMBLE_FRAMES}, got {frame!r}")
+    if frame == "elastic" and source_set != "all":
+        raise SimInputError('the elastic-thermal ensemble holds every source: frame="elastic" needs sources="all"')
 
 
 def _components(source_set: str, components) -> tuple:
@@ -174,26 +201,29 @@ def _components(source_set: str, components) -> tuple:
     return comps
 
 
-def ensemble_inputs(geometry: Geometry, values: str, sources: str = "table", components=None) -> InputModel:
+def ensemble_inputs(geometry: Geometry, values: str, sources: str = "table", components=None,
+                    frame: str = "rigid") -> InputModel:
     """The input model of an ensemble's machines: ``InputModel.from_table(geometry, values,
     sources=sources)``, with the component sources the machines do not draw (``components``, a
-    subset of :data:`sim.COMPONENT_SOURCES`, None: all) and the elastic terms (the rigid twin has
-    no deflection to compensate) at epsilon 0."""
+    subset of :data:`sim.COMPONENT_SOURCES`, None: all) and, on the rigid frame (no deflection to
+    compensate), the elastic terms at epsilon 0 (``frame="elastic"`` keeps them)."""
     comps = _components(sources, components)
+    _check_frame(frame, sources)
     inputs = InputModel.from_table(geometry, values, sources=sources)
-    elastic = set(EXTRA_SOURCES["elastic"](geometry)) if sources == "all" else set()
+    elastic = set(EXTRA_SOURCES["elastic"](geometry)) if (sources == "all" and frame == "rigid") else set()
     for c in inputs.extra_sources:
         if (c in COMPONENT_SOURCES and c not in comps) or c in elastic:
             inputs = inputs.scaled(c, 0.0)
     return inputs
 
 
-def fused_weights(geometry: Geometry, values: str, motors, source_set: str = "table", components=None) -> np.ndarray:
+def fused_weights(geometry: Geometry, values: str, motors, source_set: str = "table", components=None,
+                  frame: str = "rigid") -> np.ndarray:
     """The fused mode's weights in an ensemble of Table 1 column ``values``: the readings'
     covariance (n, 6, 6) m^2 of its input model (:func:`ensemble_inputs`) at the nominal state of
     ``motors`` (n, 3) m."""
     state = NominalState.from_motors(geometry, np.asarray(motors, float))
-    return reading_covariance(state, ensemble_inputs(geometry, values, source_set, components))
+    return reading_covariance(state, ensemble_inputs(geometry, values, source_set, components, frame))
 
 
 def machine_temperature(geometry: Geometry, values: str, seed: int) -> TemperatureField:
@@ -210,8 +240,22 @@ def machine_temperature(geometry: Geometry, values: str, seed: int) -> Temperatu
     return TemperatureField(offset=offset, gradient=tuple(float(v) for v in gradient))
 
 
+def machine_tubes(geometry: Geometry, values: str, seed: int) -> dict:
+    """The leg tubes of the machine of draw seed ``seed`` in the elastic-thermal ensemble, as the
+    elastic terms (model - truth): ``{"dE_rel": relative, "dwall": m}`` drawn with the machine
+    file's epsilons (``[frame.legs]``), sigma by the table's rule and from its distribution, as
+    ``InputModel.from_table(geometry, values, sources="all")`` assumes; from its own stream
+    ``independent_seeds(seed, 1, key)`` (no other draw changes). The twin's tubes:
+    :func:`sim.validation.elastic.tubes_changed`."""
+    t = geometry.error_table(values)
+    legs = geometry.physics.legs
+    rng = np.random.default_rng(independent_seeds(seed, 1, _TUBE_KEY)[0])
+    return {name: float(draw_errors(rng, t.standard_uncertainty(eps), t.distribution))
+            for name, eps in (("dE_rel", legs.youngs_modulus_epsilon), ("dwall", legs.wall_epsilon))}
+
+
 def machine_errors(seeds, geometry: Geometry, values: str, motors, modes=("encoder",), sources=ENSEMBLE_SOURCES,
-                   strict: bool = True, source_set: str = "table", components=None) -> dict:
+                   strict: bool = True, source_set: str = "table", components=None, frame: str = "rigid") -> dict:
     """One task of an ensemble: the machines of ``seeds`` ((draw seed, noise seed) each) drawn
     from Table 1 column ``values``, each measuring ``motors`` (n, 3) m with its random parts;
     returns ``{mode: (machines, n, 3) m}`` estimate minus true tip (the estimates of the task's
@@ -219,25 +263,41 @@ def machine_errors(seeds, geometry: Geometry, values: str, motors, modes=("encod
     weighted by :func:`fused_weights`). ``source_set="all"``: each machine also draws its guides,
     joints and lasers (:data:`sim.COMPONENT_SOURCES`) and stands in its own temperature field
     (:func:`machine_temperature`), the sources of ``InputModel.from_table(..., sources="all")``;
-    ``components`` (None: all) which of the guides', joints' and lasers' sources they draw."""
+    ``components`` (None: all) which of the guides', joints' and lasers' sources they draw.
+    ``frame="elastic"`` (with ``source_set="all"``): the elastic-thermal twin, each machine's tubes
+    drawn too (:func:`machine_tubes`), its estimates compensated with the nominal tubes (module
+    docstring)."""
     comps = _components(source_set, components)
+    _check_frame(frame, source_set)
     z = np.asarray(motors, float)
     extra = source_set == "all"
+    elastic = frame == "elastic"
     sources = tuple(sources) + tuple(c for c in comps if c not in sources)
     enc, las, tip = [], [], []
     for draw_seed, noise_seed in seeds:
         pert = Perturbation.draw(geometry, values, seed=draw_seed, sources=sources)
         field = machine_temperature(geometry, values, draw_seed) if extra else None
-        qs = measure_perturbed(geometry, pert, z, seed=noise_seed, random=True, temperature=field)
+        truth = tubes_changed(geometry, machine_tubes(geometry, values, draw_seed)) if elastic else geometry
+        qs = measure_perturbed(truth, pert, z, seed=noise_seed, random=True, temperature=field, frame=frame)
         enc.append(qs.encoders), las.append(qs.lasers), tip.append(qs.tip_true)
     k, n = len(enc), len(z)
     e, l_, t = (np.concatenate(a) if k else np.zeros((0, 3)) for a in (enc, las, tip))
-    cov = np.tile(fused_weights(geometry, values, z, source_set, components), (k, 1, 1)) if "fused" in modes else None
+    cov = (np.tile(fused_weights(geometry, values, z, source_set, components, frame), (k, 1, 1))
+           if "fused" in modes else None)
+    lengths = lengths_from_lasers(geometry, l_)
+    if elastic:  # the measuring model compensates the frame's weight with the machine file's tubes
+        g = tuple(float(v) for v in template(geometry, frame="elastic").model.opt.gravity)
+        nominal = FrameModel.from_geometry(geometry, gravity=g)
+
+        def estimate(mode, **kw):
+            return compensated_measure(geometry, e, lengths, mode=mode, frame=nominal, **kw)
+    else:
+        def estimate(mode, **kw):
+            return measure(geometry, e, lengths, mode=mode, **kw)
     # the paper mode has no answer where a machine's Eq (5) has no real root: NaN there (those points
     # are not judged: its first order fails near level pivots)
-    return {mode: (measure(geometry, e, lengths_from_lasers(geometry, l_), mode=mode,
-                           strict=strict and mode != "paper",
-                           covariance=cov if mode == "fused" else None).tip - t).reshape(k, n, 3)
+    return {mode: (estimate(mode, strict=strict and mode != "paper",
+                            covariance=cov if mode == "fused" else None).tip - t).reshape(k, n, 3)
             for mode in modes}
 
 
@@ -261,27 +321,31 @@ class PendingErrors:
 
 
 def ensemble_errors(geometry: Geometry, motors, *, values: str, machines: int, seed: int, modes=("encoder",),
-                    executor=None, progress=None, wait: bool = True, sources: str = "table", components=None):
+                    executor=None, progress=None, wait: bool = True, sources: str = "table", components=None,
+                    frame: str = "rigid"):
     """The estimation errors of ``machines`` machines, ``{mode: (machines, n, 3) m}``: tasks of
     :data:`CHUNK_MACHINES` machines on ``executor`` (here if None), each machine's seeds spawned
     from ``SeedSequence([seed, values])``. ``wait=False`` (with an executor) returns a
     :class:`PendingErrors` at once, the tasks submitted. ``sources`` (:data:`errors.SOURCE_SETS`):
     ``"all"`` adds the components and a temperature field to every machine (:func:`machine_errors`;
     its Table 1 draws are the same machines'; ``components`` which of the guides', joints' and lasers'
-    sources, None: all)."""
+    sources, None: all); ``frame`` the machines' frame (:data:`ENSEMBLE_FRAMES`; "elastic": the
+    elastic-thermal twin, with ``sources="all"``)."""
     _components(sources, components)
+    _check_frame(frame, sources)
     seeds = task_seeds(seed, machines, _TABLE_KEY[values])
     tasks = chunks(seeds, CHUNK_MACHINES)
     if executor is None:
         parts = []
         for k, t in enumerate(tasks):
             parts.append(machine_errors(t, geometry, values, motors, modes, source_set=sources,
-                                        components=components))
+                                        components=components, frame=frame))
             if progress is not None:
                 progress(min((k + 1) * CHUNK_MACHINES, machines), machines)
         return {mode: np.concatenate([p[mode] for p in parts]) for mode in modes}
     pending = PendingErrors([executor.submit(machine_errors, t, geometry, values, motors, modes, source_set=sources,
-                                             components=components) for t in tasks], modes, progress, machines)
+                                             components=components, frame=frame) for t in tasks],
+                            modes, progress, machines)
     return pending.result() if wait else pending
 
 
@@ -326,7 +390,7 @@ def _agreement(label, inputs, state, s, machines, confidence, mode, mc_rng, mc_t
 def ensemble_check(geometry: Geometry, points, *, values: str = "actual", machines: int = 500, seed: int = 0,
                    mode: str = "encoder", mc_trials: int = 10_000, confidence: float = 0.99,
                    inputs: InputModel | None = None, variants=None, executor=None, progress=None,
-                   errors=None, sources: str = "table", components=None) -> EnsembleCheck:
+                   errors=None, sources: str = "table", components=None, frame: str = "rigid") -> EnsembleCheck:
     """See the module docstring. ``progress(done, total)`` as the machines are done;
     ``executor`` (:func:`sim.executor`) runs them (here if None; the numbers are the same);
     ``errors``: the machines' errors already submitted (:func:`ensemble_errors` with
@@ -345,9 +409,11 @@ def ensemble_check(geometry: Geometry, points, *, values: str = "actual", machin
     ``components`` (with ``"all"``; None: all) the guides', joints' and lasers' sources the machines
     draw, the others at epsilon 0 in the default AM (:func:`ensemble_inputs`): e.g. without the
     lasers' linearity, which holds 98 % of the variance with all sources, so that the guides' and
-    joints' become visible.
+    joints' become visible. ``frame`` (:data:`ENSEMBLE_FRAMES`): the machines' frame; "elastic" the
+    elastic-thermal twin (module docstring), its default AM with the elastic terms.
     """
     _components(sources, components)
+    _check_frame(frame, sources)
     if machines < 10:
         raise SimInputError(f"machines must be >= 10 for a spread, got {machines}")
     if values not in _TABLE_KEY:
@@ -358,8 +424,8 @@ def ensemble_check(geometry: Geometry, points, *, values: str = "actual", machin
     if errors is None:
         errors = ensemble_errors(geometry, motors, values=values, machines=machines, seed=seed, modes=(mode,),
                                  executor=executor, progress=progress, wait=executor is None, sources=sources,
-                                 components=components)
-    inputs = ensemble_inputs(geometry, values, sources, components) if inputs is None else inputs
+                                 components=components, frame=frame)
+    inputs = ensemble_inputs(geometry, values, sources, components, frame) if inputs is None else inputs
     models = {"model": inputs, **dict(variants or {})}
     mc_seeds = independent_seeds(seed, len(models), _TABLE_KEY[values], machines)
     err = (errors.result() if isinstance(errors, PendingErrors) else errors)[mode]
@@ -368,4 +434,5 @@ def ensemble_check(geometry: Geometry, points, *, values: str = "actual", machin
               for (label, m), k in zip(models.items(), mc_seeds)}
     model = judged.pop("model")
     return EnsembleCheck(values=values, mode=mode, machines=machines, seed=seed, confidence=confidence,
-                         sim_sigma=s, sim_mean=err.mean(axis=0), model=model, variants=judged, sources=sources)
+                         sim_sigma=s, sim_mean=err.mean(axis=0), model=model, variants=judged, sources=sources,
+                         frame=frame)

@@ -37,9 +37,26 @@ from .nominal import NominalAgreement, nominal_agreement
 from .points30 import Points30, points30_experiment
 from .thermal import ThermalCheck, thermal_check
 
-__all__ = ["Validation", "run_validation", "DEFAULT_MACHINES", "FINDING_VARIANTS"]
+__all__ = ["Validation", "run_validation", "DEFAULT_MACHINES", "FINDING_VARIANTS", "ELASTIC_MACHINES",
+           "elastic_ensemble_modes"]
 
 DEFAULT_MACHINES = 500
+#: machines of each elastic-thermal ensemble (``validate --sources all``; ``--elastic-machines`` for
+#: another number, e.g. the full 500): an equilibrium with every source costs about 4 loop closures
+#: (a machine at the 30 points, three modes: 63 ms against the rigid twin's 15 ms, measured), and
+#: at 200 machines a simultaneous 99 % interval is +-19 % wide (500: +-12 %), narrow enough for a
+#: compliance model a factor 3 off, not for the elastic terms left out (their share is <= 16 %
+#: of a variance, a ratio <= 1.09)
+ELASTIC_MACHINES = 200
+
+
+def elastic_ensemble_modes(modes) -> tuple:
+    """The modes of the elastic-thermal ensembles: ``modes``, and the mechanism mode if none of them
+    is compensated (the elastic terms reach only the compensated modes)."""
+    from errors import COMPENSATED_MODES
+
+    modes = tuple(dict.fromkeys(modes))
+    return modes if any(m in COMPENSATED_MODES for m in modes) else modes + ("mechanism",)
 #: label -> Table 1 mapping of the input models judged beside the project's in each ensemble
 FINDING_VARIANTS = {"the paper's mapping of eb": "paper"}
 
@@ -60,6 +77,7 @@ class Validation:
     bound_sigma: dict = dataclasses.field(default_factory=dict)  # values -> (n, 3) m the Cramer-Rao bound
 
     en_coverage: object = None  # sim.metrology.EnCoverage: the reduced E_n check (None: not run)
+    elastic_ensembles: tuple = ()  # EnsembleCheck on the elastic-thermal twin (sources="all") per column and mode
 
     @property
     def comparison(self) -> list:
@@ -94,6 +112,8 @@ class Validation:
         out = {"nominal agreement": self.nominal.passed, "Jacobian column by column": self.columns.passed}
         for e in self.ensembles:
             out[f"ensemble, {e.values} values" + _all(e) + ("" if e.mode == "encoder" else f", {e.mode} mode")] = e.passed
+        for e in self.elastic_ensembles:
+            out[f"ensemble, {e.values} values, all sources, elastic-thermal twin, {e.mode} mode"] = e.passed
         for p in self.points30_modes or (self.points30,):
             out[f"30-point experiment, {p.values} values" + ("" if p.mode == "encoder" else f", {p.mode} mode")] = p.passed
         if self.elastic is not None:
@@ -183,6 +203,8 @@ class Validation:
             "ensemble_summary": {t: summary(e) for t, e in ens.items()},
             "ensembles_by_mode": {mode: {e.values: {"summary": summary(e), "points": per_point(e)}
                                          for e in self.ensembles if e.mode == mode} for mode in self.modes},
+            "elastic_ensembles": [{"summary": {**summary(e), "frame": e.frame}, "points": per_point(e)}
+                                  for e in self.elastic_ensembles],
             "points30": points30(p),
             "points30_mode": p.mode,
             "points30_outside_budget": p.outside,
@@ -213,7 +235,7 @@ def _nominal_task(geometry: Geometry, configurations: int, seed: int) -> Nominal
 def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed: int = 0, points=None,
                    configurations: int = 200, mc_trials: int = 10_000, values=("actual", "design"),
                    modes=("encoder",), executor=None, progress=None, points30=None,
-                   en_machines: int = 20, sources: str = "table") -> Validation:
+                   en_machines: int = 20, sources: str = "table", elastic_machines: int = ELASTIC_MACHINES) -> Validation:
     """Run every check. ``points``: the measuring points (default the 30 of
     :func:`kinematics.measuring_points`); ``modes``: the measuring modes of the ensembles and
     the 30-point experiments (the first one's is ``points30``, Figs 12 and 13; the nominal
@@ -229,13 +251,20 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
     shared U from ``mc_trials`` trials per task) over that many machines, each a task; 0 leaves it out.
     ``sources`` (:data:`errors.SOURCE_SETS`): the ensembles' machines and input models (their AM, the
     findings, the Cramer-Rao bound); ``"all"`` adds the guides, joints, lasers and a temperature field
-    to every machine and the same sources to the AM (:func:`~.ensemble.ensemble_check`). The other
-    checks are the same either way."""
+    to every machine and the same sources to the AM (:func:`~.ensemble.ensemble_check`), and the
+    ensembles on the elastic-thermal twin (``frame="elastic"``: the physical machine with its tubes
+    drawn, every estimate compensated; :func:`elastic_ensemble_modes`) of ``elastic_machines``
+    machines each (0 leaves them out; :data:`ELASTIC_MACHINES`). The other checks are the same
+    either way."""
     if not (isinstance(en_machines, (int, np.integer)) and en_machines >= 0):
         raise SimInputError(f"en_machines must be an integer >= 0, got {en_machines!r}")
     if sources not in SOURCE_SETS:
         raise SimInputError(f"sources must be one of {SOURCE_SETS}, got {sources!r}")
+    if not (isinstance(elastic_machines, (int, np.integer)) and (elastic_machines == 0 or elastic_machines >= 10)):
+        raise SimInputError(f"elastic_machines must be 0 or an integer >= 10, got {elastic_machines!r}")
     t0 = time.perf_counter()
+    elastic_on = sources == "all" and elastic_machines > 0
+    el_modes = elastic_ensemble_modes(modes)
     tips = measuring_points(geometry) if points is None else np.asarray(points, float)
     modes = tuple(dict.fromkeys(modes))
 
@@ -253,6 +282,16 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
                                     mode=mode, variants=variants(t, mode), errors=errors, sources=sources)
                      for mode in modes)
 
+    def elastic_checks(t, errors):  # the elastic-thermal twin's ensembles
+        return tuple(ensemble_check(geometry, tips, values=t, machines=elastic_machines, seed=seed,
+                                    mc_trials=mc_trials, mode=mode, errors=errors, sources="all", frame="elastic")
+                     for mode in el_modes)
+
+    def elastic_errors(t, executor=None):
+        return ensemble_errors(geometry, inverse(geometry, tips), values=t, machines=elastic_machines, seed=seed,
+                               modes=el_modes, executor=executor, progress=stage(f"elastic-thermal ensemble ({t})"),
+                               wait=executor is None, sources="all", frame="elastic")
+
     if executor is not None:  # every task submitted first: the workers never wait on this process
         nominal_f = executor.submit(_nominal_task, geometry, configurations, seed)
         elastic_f = executor.submit(elastic_check, geometry, configurations=configurations, seed=seed, points=tips)
@@ -264,9 +303,11 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
                                       executor=executor, progress=stage(f"ensemble ({t})"), wait=False,
                                       sources=sources)
                    for t in values}
+        pending_el = {t: elastic_errors(t, executor) for t in values} if elastic_on else {}
         en = reduced_en_coverage(geometry, machines=en_machines, seed=seed, nominal_trials=mc_trials,
                                  executor=executor, progress=stage("E_n coverage"), wait=False) if en_machines else None
         ensembles = sum((checks(t, pending[t]) for t in values), ())
+        elastic_ens = sum((elastic_checks(t, pending_el[t]) for t in pending_el), ())
         columns = column_check(geometry, tips, executor=executor, progress=stage("column check"))
         nominal = nominal_f.result()  # its machine is None: the log rebuilds the nominal machine
         p30 = tuple(f.result() for f in p30_f)
@@ -279,6 +320,7 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
                                                    modes=modes, progress=stage(f"ensemble ({t})"),
                                                    sources=sources))
                          for t in values), ())
+        elastic_ens = sum((elastic_checks(t, elastic_errors(t)) for t in values), ()) if elastic_on else ()
         p30 = tuple(points30.result() if (points30 is not None and k == 0) else
                     points30_experiment(geometry, tips, seed=seed, mc_trials=mc_trials, mode=mode)
                     for k, mode in enumerate(modes))
@@ -296,9 +338,11 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
                 "frame": {"geometric checks": "rigid", "elastic checks": "elastic"},
                 "fused_weights": "the readings' covariance of Table 1's input model (ensembles: of their column; "
                                  "nominal agreement and column check: actual values) at the nominal state",
-                "geometry": geometry.source or geometry.name, "en_machines": en_machines, "sources": sources}
+                "geometry": geometry.source or geometry.name, "en_machines": en_machines, "sources": sources,
+                "elastic_machines": elastic_machines if elastic_on else 0,
+                "elastic_modes": list(el_modes) if elastic_on else []}
     state = NominalState.from_tips(geometry, tips)
     bounds = {t: cramer_rao(state, InputModel.from_table(geometry, t, sources=sources)).sigma for t in values}
     return Validation(settings=settings, nominal=nominal, columns=columns, ensembles=ensembles,
                       points30=p30[0], thermal=thermal, wall_seconds=time.perf_counter() - t0, elastic=elastic,
-                      points30_modes=p30, bound_sigma=bounds, en_coverage=en)
+                      points30_modes=p30, bound_sigma=bounds, en_coverage=en, elastic_ensembles=elastic_ens)
