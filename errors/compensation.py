@@ -15,7 +15,7 @@ mode sees of it, to first order:
     constraints), which the deflection changes by ``dgamma_ij = -(u_i . delta_j / l_j + u_j .
     delta_i / l_i) / sin beta_ij`` (tens of urad, the sag's tens of um at the tip). The
     compensation gives the mode the deflected frame's angles, ``beta + dgamma``, evaluated at
-    the estimate (twice: the estimate moves by the sag, the angles by a relative 1e-4 of it).
+    the estimate (a fixed point, iterated to convergence: :func:`compensated_measure`).
 
 The rigid motion of the hub (its translation and small rotation) changes no angle.
 
@@ -46,6 +46,7 @@ from .compliance import STANDARD_GRAVITY, FrameModel, respond
 from .exceptions import InputError
 
 __all__ = ["DeflectionBasis", "deflection_basis", "angle_changes", "frame_rotation", "compensated_measure",
+           "COMPENSATION_TOL", "MAX_COMPENSATION_PASSES",
            "elastic_angle_error", "elastic_angle_jacobian", "COMPENSATED_MODES"]
 
 #: the modes whose estimate the deflection reaches at first order (through the frame's angles)
@@ -139,9 +140,24 @@ def _pose(geometry, tip, pivots):
     return _Pose(np.asarray(tip, float), np.asarray(pivots, float), frame_rotation(geometry, tip, pivots))
 
 
+#: m: the compensation's fixed point stops when a pass moves no estimate by more (1e-7 of the sag)
+COMPENSATION_TOL = 1e-11
+#: passes of the fixed point at most (its contraction per pass is ~ the mode's gain times the angle
+#: change, ~1e-2 for the paper mode at gain 100: six passes reach 1e-11 m of a 0.1 mm sag)
+MAX_COMPENSATION_PASSES = 12
+
+
 def compensated_measure(geometry: Geometry, encoders, lengths, *, mode: str = "encoder", frame: FrameModel | None = None,
-                        tip_force=None, gravity: bool = True, iterations: int = 2, **kwargs):
+                        tip_force=None, gravity: bool = True, iterations: int | None = None, **kwargs):
     """:func:`kinematics.measure` with the elastic frame's deflection compensated (module docstring).
+
+    The deflected angles are evaluated at the estimate, which they move: a fixed point. Each pass
+    moves the estimate by the last pass' change times ~ the mode's gain times the angle change
+    (~2.6e-4 rad): in the mechanism and fused modes the second pass is already within ~1e-8 of the
+    sag, but the paper mode's gain (up to :data:`kinematics.PAPER_GAIN_LIMIT` = 100 where it is
+    used) slows it to ~1e-2 per pass: two passes left 2.0 % of the tip's deflection at a
+    configuration of gain 91 (the first pass starts from the uncompensated estimate, millimetres
+    off), converged 0.22 % (the closed form's angle remainder, ~7e-5, times the gain).
 
     Parameters
     ----------
@@ -155,27 +171,37 @@ def compensated_measure(geometry: Geometry, encoders, lengths, *, mode: str = "e
         A known force on the tip (world), e.g. the probing force's reaction.
     gravity : bool
         Compensate the frame's own weight.
-    iterations : int
-        Passes of the angles' evaluation at the estimate (2: the fixed point to ~1e-8 of the sag).
+    iterations : int, optional
+        Passes of the angles' evaluation at the estimate; None (default): until no finite estimate
+        moves by more than :data:`COMPENSATION_TOL` in a pass, at most :data:`MAX_COMPENSATION_PASSES`.
 
     Returns
     -------
     kinematics.Measurement
     """
-    if not (isinstance(iterations, (int, np.integer)) and iterations >= 1):
-        raise InputError(f"iterations must be an integer >= 1, got {iterations!r}")
+    if iterations is not None and not (isinstance(iterations, (int, np.integer)) and iterations >= 1):
+        raise InputError(f"iterations must be None or an integer >= 1, got {iterations!r}")
     beta = np.asarray(kwargs.pop("leg_angles", geometry.leg_angles), dtype=float)
     est = measure(geometry, encoders, lengths, mode=mode, leg_angles=beta, **kwargs)
     if mode not in COMPENSATED_MODES:
         return est
     frame = FrameModel.from_geometry(geometry) if frame is None else frame
     strict = kwargs.get("strict", True)
-    for _ in range(int(iterations)):
+    passes = MAX_COMPENSATION_PASSES if iterations is None else int(iterations)
+    prev = None
+    for _ in range(passes):
         tip = np.where(np.isfinite(est.tip), est.tip, 0.0) if not strict else est.tip
         piv = np.where(np.isfinite(est.pivots), est.pivots, 0.0) if not strict else est.pivots
         pose = _pose(geometry, tip, piv)
         dgamma = angle_changes(deflection_basis(frame, pose, tip_force=tip_force, gravity=gravity))
         est = measure(geometry, encoders, lengths, mode=mode, leg_angles=beta + dgamma, **kwargs)
+        if iterations is None:
+            if prev is not None:
+                change = np.abs(est.tip - prev)
+                change = change[np.isfinite(change)]
+                if change.size == 0 or float(change.max()) <= COMPENSATION_TOL:
+                    break
+            prev = est.tip
     return est
 
 

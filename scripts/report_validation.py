@@ -103,7 +103,7 @@ def _elastic_rows(e) -> list:
         return []
     d = e.to_dict()
     comp = d["compensation"]["modes"]
-    worst = max(comp, key=lambda m: comp[m]["compensated_over_uncompensated_sag_max"])
+    worst = max(comp, key=lambda m: comp[m]["compensated_over_deflection_max"])
     return [
         f"| elastic frame: twin vs closed-form compliance ({e.points} points, bearings rigid) | max relative "
         f"difference {e.compliance_difference.max():.2e} | {100 * e.compliance_limit:g} % | {_mark(e.compliance_passed)} |",
@@ -111,7 +111,8 @@ def _elastic_rows(e) -> list:
         f"{e.step_max:.2e}, forces {e.force_residual_max:.1e} N | {e.equilibrium_limit:g} m | "
         f"{_mark(e.equilibrium_passed)} |",
         f"| elastic frame: sag and probing-force compensation ({e.points + e.configurations} configurations, 4 modes) | "
-        f"compensated / uncompensated sag ≤ {comp[worst]['compensated_over_uncompensated_sag_max']:.2e} ({worst}) | "
+        f"compensated error / the tip's deflection (the uncompensated sag) ≤ "
+        f"{comp[worst]['compensated_over_deflection_max']:.2e} ({worst}) | "
         f"{100 * e.compensation_limit:g} % | {_mark(e.compensation_passed)} |",
     ] + ([] if e.columns is None else [
         f"| elastic frame: the elastic terms' columns (twins with E 1 % low, wall 10 µm thinner; 3 compensated modes) | "
@@ -144,14 +145,14 @@ def _elastic_section(e) -> list:
            f"gravity and the probing force ({1e3 * e.probing_force:g} mN, seeded directions), at the "
            f"{e.points} points and {e.configurations} random configurations; the frame's deflection at the tip there "
            f"{_f(d['compensation']['deflection_range_m'][0], 'um')} .. {_f(d['compensation']['deflection_range_m'][1], 'um')}. "
-           "The check: the compensated error ≤ 1 % of the uncompensated sag, the larger of the deflection and the "
-           "mode's uncompensated error (the paper mode's gain amplifies both its sag error and the compensation's "
-           "remainder).", "",
-           "| mode | uncompensated max | compensated max | compensated / deflection | compensated / uncompensated sag | "
+           "The check: the compensated error ≤ 1 % of the uncompensated sag, the tip's deflection itself, at "
+           "every configuration and in every mode (the paper mode's gain amplifies the compensation's remainder: "
+           "its fixed point is iterated to convergence).", "",
+           "| mode | uncompensated max | compensated max | compensated / deflection | compensated / uncompensated error | "
            "configurations |", "|---|---|---|---|---|---|"]
     for m, r in d["compensation"]["modes"].items():
         out.append(f"| {m} | {_f(r['uncompensated_max_m'], 'um')} | {_f(r['compensated_max_m'], 'um')} | "
-                   f"{r['compensated_over_deflection_max']:.2e} | {r['compensated_over_uncompensated_sag_max']:.2e} | "
+                   f"{r['compensated_over_deflection_max']:.2e} | {r['compensated_over_uncompensated_error_max']:.2e} | "
                    f"{r['points_used']} |")
     out += ["", "The paper mode only where its gain at the configuration is below 100; the FE comparison of the "
             "closed form (≤ 2 %) is a test (tests/test_sim_elastic.py, PyNite).", ""]

@@ -181,6 +181,30 @@ def test_elastic_check_passes_and_the_compensation_works(geometry):
     assert d["passed"] and d["compensation"]["probing_force_N"] == geometry.probe.probing_force
 
 
+def test_the_paper_mode_compensation_is_within_one_percent_of_the_deflection_where_its_gain_is_high(geometry):
+    """The compensation's fixed point (the angles at the estimate they move) contracts by ~ the mode's
+    gain times the angle change per pass: at the paper mode's highest gains below its limit two passes
+    leave more than 1 % of the tip's deflection, the converged compensation (the default) well under."""
+    vm = VirtualMachine(geometry, frame="elastic")
+    z = kin.random_configurations(geometry, np.random.default_rng(0), 3000)
+    rigid = kin.forward(geometry, z, strict=False, check_limits=False)
+    gain = kin.measure(geometry, rigid.motors, rigid.lengths, mode="paper", strict=False).gain
+    pick = np.argsort(np.where(gain < kin.PAPER_GAIN_LIMIT, gain, 0.0))[-6:]
+    assert gain[pick].min() > 80
+    z = z[pick]
+    loaded, free = equilibria(vm, z), equilibria(vm, z, gravity=False)
+    deflection = np.linalg.norm(loaded.tip - free.tip, axis=-1)
+    lengths = kin.lengths_from_lasers(geometry, loaded.lasers)
+    frame = FrameModel.from_geometry(geometry, gravity=tuple(vm.model.opt.gravity))
+
+    def ratio(**kw):
+        est = compensated_measure(geometry, loaded.encoders, lengths, mode="paper", frame=frame, strict=False, **kw)
+        return np.linalg.norm(est.tip - loaded.tip, axis=-1) / deflection
+
+    assert np.max(ratio()) <= 0.01
+    assert np.max(ratio(iterations=2)) > 0.01  # not converged: the check would fail
+
+
 def test_a_compensation_with_a_wrong_modulus_fails_the_one_percent(geometry):
     vm = VirtualMachine(geometry, frame="elastic")
     g = tuple(vm.model.opt.gravity)

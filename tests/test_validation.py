@@ -190,7 +190,8 @@ def test_reduced_validate_runs_and_passes(tmp_path, capsys):
     assert el["points"] == 6 and el["configurations"] == 40
     assert el["compliance"]["twin_vs_closed_form_max"] <= 0.01
     assert el["equilibrium"]["loop_residual_max_m"] <= 1e-12 and el["equilibrium"]["step_max"] <= 1e-12
-    assert all(m["compensated_over_uncompensated_sag_max"] <= 0.01 for m in el["compensation"]["modes"].values())
+    assert all(m["compensated_over_deflection_max"] <= 0.01 and m["configurations_over_limit"] == 0
+               for m in el["compensation"]["modes"].values())
     assert "## 5. The elastic frame" in report and "elastic frame: twin vs closed-form compliance" in report
     # the elastic terms' columns against twins with other tubes: a check too (sim.validation.elastic)
     assert data["checks"]["elastic frame: the elastic terms' columns"] is True

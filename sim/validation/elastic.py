@@ -13,13 +13,14 @@ nominal machine:
   the machine file's probing force in a seeded direction at the 30 points and ``configurations``
   random configurations across the workspace; every measuring mode's estimate compensated
   (:func:`errors.compensation.compensated_measure`, the machine file's frame at the twin's
-  gravity) is within 1 % of the uncompensated sag of the twin's tip: of the larger of the
-  frame's deflection at the tip (its displacement from the unloaded, weightless equilibrium)
-  and the mode's uncompensated error there. The paper mode's gain (up to 100) amplifies the
-  sag's angle change into millimetres, and the compensation's remainder by the same gain; the
-  encoder mode sees the sag only at second order (its uncompensated error, ~1 nm, is already far
-  below 1 % of the sag). Both ratios, to the deflection and to the uncompensated error, are
-  reported per mode. The paper mode only
+  gravity) is within 1 % of the uncompensated sag of the twin's tip, the frame's deflection at
+  the tip (its displacement from the unloaded, weightless equilibrium) itself. The paper mode's
+  gain (up to 100) amplifies the sag's angle change into millimetres, and the compensation's
+  remainder by the same gain: its fixed point (the angles evaluated at the estimate they move)
+  converges by ~1e-2 per pass there, so it is iterated to convergence (two passes left 2.0 % of
+  the deflection at a configuration of gain 91); the encoder mode sees the sag only at second
+  order (its uncompensated error, ~1 nm, is already far below 1 % of the sag). The ratio to the
+  uncompensated error is reported beside it. The paper mode only
   where its gain at the configuration (the rigid mechanism's at the encoders) is below
   :data:`kinematics.PAPER_GAIN_LIMIT`, as in the nominal agreement.
 
@@ -218,9 +219,9 @@ class ElasticCheck:
         return self.loop_residual_max <= self.equilibrium_limit and self.step_max <= self.equilibrium_limit
 
     def compensation_ratio(self, mode: str) -> np.ndarray:
-        """(n,) compensated residual / the uncompensated sag, the larger of the deflection and the
-        mode's uncompensated error (NaN where the mode is not used): the check's ratio."""
-        return self.compensated[mode] / np.maximum(self.deflection, self.uncompensated[mode])
+        """(n,) compensated residual / the uncompensated sag, the tip's deflection (NaN where the
+        mode is not used): the check's ratio."""
+        return self.compensated[mode] / self.deflection
 
     @property
     def compensation_passed(self) -> bool:
@@ -238,8 +239,8 @@ class ElasticCheck:
         sag = np.linalg.norm(self.sag_twin, axis=-1)
         modes = {m: {"uncompensated_max_m": float(np.nanmax(self.uncompensated[m])),
                      "compensated_max_m": float(np.nanmax(self.compensated[m])),
-                     "compensated_over_uncompensated_sag_max": float(np.nanmax(self.compensation_ratio(m))),
-                     "compensated_over_deflection_max": float(np.nanmax(self.compensated[m] / self.deflection)),
+                     "compensated_over_deflection_max": float(np.nanmax(self.compensation_ratio(m))),
+                     "configurations_over_limit": int(np.sum(self.compensation_ratio(m) > self.compensation_limit)),
                      "compensated_over_uncompensated_error_max": float(np.nanmax(self.compensated[m]
                                                                                 / self.uncompensated[m])),
                      "points_used": int(np.sum(np.isfinite(self.compensated[m])))} for m in self.compensated}
