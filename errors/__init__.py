@@ -34,7 +34,7 @@ from .alarm import (FaultStatistic, SyntheticReadings, alarm_threshold, detectio
 from .analytic import (K95_3D, NONLINEARITY_LIMIT, AnalyticResult, analytic_model, chi2_quantile,
                        coverage_factor, ellipsoid_axes, height_nonlinearity, joint_covariance, mahalanobis2,
                        normal_quantile, propagate)
-from .budget import PAPER_DESIGN_SIGMA, Budget, error_budget, paper_claim
+from .budget import PAPER_DESIGN_SIGMA, Budget, error_budget, paper_claim, probing_force_share
 from .exceptions import FitError, IdentificationError, InputError
 from .fused import (CramerRao, ReadingModel, cramer_rao, fused_estimate, fused_jacobian, fused_sensitivity,
                     mechanism_jacobian, reading_covariance, reading_jacobian, reading_model)
@@ -64,7 +64,7 @@ __all__ = [
     "synthetic_readings",
     "K95_3D", "NONLINEARITY_LIMIT", "AnalyticResult", "analytic_model", "chi2_quantile", "coverage_factor",
     "ellipsoid_axes", "height_nonlinearity", "joint_covariance", "mahalanobis2", "normal_quantile", "propagate",
-    "PAPER_DESIGN_SIGMA", "Budget", "error_budget", "paper_claim",
+    "PAPER_DESIGN_SIGMA", "Budget", "error_budget", "paper_claim", "probing_force_share",
     "FitError", "IdentificationError", "InputError",
     "CramerRao", "ReadingModel", "cramer_rao", "fused_estimate", "fused_jacobian", "fused_sensitivity",
     "mechanism_jacobian", "reading_covariance", "reading_jacobian", "reading_model",

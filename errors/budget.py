@@ -37,7 +37,7 @@ from .parameters import PARAMETER_NAMES, PARAMETER_UNITS, InputModel
 from .significance import AXES, Significance, epsilon_for_sigma, significance, tightening
 from .comparison import Comparison, compare
 
-__all__ = ["Budget", "error_budget", "PAPER_DESIGN_SIGMA", "paper_claim"]
+__all__ = ["Budget", "error_budget", "PAPER_DESIGN_SIGMA", "paper_claim", "probing_force_share"]
 
 #: the paper's §6 claim for the design values: sigma x, y, z (m)
 PAPER_DESIGN_SIGMA = np.array([70e-9, 60e-9, 50e-9])
@@ -65,6 +65,7 @@ class Budget:
     sources: str = "table"  # the input model's sources: Table 1's, or all (errors.SOURCE_SETS)
     crb: CramerRao = None  # the Cramer-Rao bound of the tip from the six readings under the same inputs
     #                        (every mode's floor; the fused mode's AM reaches it)
+    probing_force: dict = None  # the probing force's share in the elastic terms (probing_force_share), or None
 
     @property
     def high_gain(self) -> np.ndarray:
@@ -123,6 +124,7 @@ class Budget:
                                           if not ok],
             "gain_limit": PAPER_GAIN_LIMIT,
             "gain_warning_points": [int(i) for i, hi in zip(self.indices, self.high_gain) if hi],
+            "probing_force": self.probing_force,
         }
 
 
@@ -151,6 +153,51 @@ def paper_claim(state: NominalState, *, reference="b") -> dict:
             "points_used": int(good.sum()),
         }
     return out
+
+
+def probing_force_share(state, inputs: InputModel, *, mode: str, reference="b", force: float | None = None,
+                        points=None) -> dict | None:
+    """The probing force's share in the elastic terms (issue 10), computed: their columns under the
+    probing force alone (:func:`errors.elastic.loaded_state`, the force ``force`` N along x, y and z;
+    default the machine file's ``probe.probing_force_N``) and under the weight plus the force (+-x,
+    +-y, +-z), against those under the weight alone (the error model's). Shares of the budget's
+    variance (the weight's, every source), summed over ``points`` (bool (n,), default all):
+    ``{"force_N", "axes": [x, y, z, volumetric], "weight": (4,), "force_alone": {dir: (4,)},
+    "weight_and_force": {"+x": (4,), ...}, "force_alone_max", "change_max"}`` (``change``: the
+    weight-and-force share relative to the weight's, minus 1). None where the elastic terms have no
+    epsilon or do not reach the mode."""
+    from .elastic import ELASTIC_MODES, loaded_state
+    from .parameters import EXTRA_SOURCES
+
+    names = [n for n in EXTRA_SOURCES["elastic"](state.geometry) if n in inputs.sources]
+    if mode not in ELASTIC_MODES or not names or not np.any([np.any(inputs.source_epsilon[n]) for n in names]):
+        return None
+    if force is None:
+        force = state.geometry.probe.probing_force if state.geometry.probe is not None else 0.0
+    use = np.ones(len(state), bool) if points is None else np.asarray(points, bool)
+    cols = [inputs.sources.index(n) for n in names]
+
+    def variances(st):
+        sig = significance(analytic_model(st, inputs, mode=mode, reference=reference).jacobian[use], inputs)
+        flat = sig.source_variance.reshape((-1,) + sig.source_variance.shape[-2:])
+        tot = sig.total_variance.reshape(-1, 4)
+        fin = np.all(np.isfinite(flat), axis=(-2, -1))
+        return flat[fin][..., cols].sum(axis=(0, -1)), tot[fin].sum(axis=0)
+
+    weight, total = variances(state)
+    alone, both = {}, {}
+    for k, axis in enumerate("xyz"):
+        f = np.zeros(3)
+        f[k] = force
+        alone[axis] = variances(loaded_state(state, f, gravity=False))[0] / total
+        for sign in (1.0, -1.0):
+            both[("+" if sign > 0 else "-") + axis] = variances(loaded_state(state, sign * f))[0] / total
+    share = weight / total
+    return {"force_N": float(force), "axes": list(AXES), "weight": share.tolist(),
+            "force_alone": {k: v.tolist() for k, v in alone.items()},
+            "weight_and_force": {k: v.tolist() for k, v in both.items()},
+            "force_alone_max": float(max(v[-1] for v in alone.values())),
+            "change_max": float(max(abs(v[-1] / share[-1] - 1.0) for v in both.values()))}
 
 
 def _state_for(geometry, points):
@@ -207,7 +254,9 @@ def error_budget(geometry, *, values: str = "design", mode: str = "encoder", ref
     if mode != "fused":
         with np.errstate(divide="ignore", invalid="ignore"):
             gain = measure(geometry, state.motors, state.lengths, mode=mode, reference=reference).gain
+    force = probing_force_share(state, inputs, mode=mode, reference=reference, points=good) if np.any(good) else None
     return Budget(values=values, mode=mode, reference=str(reference), seed=None if rng is not None else seed,
                   indices=idx,
                   inputs=inputs, state=state, am=am, mc=mc, comparison=compare(am, mc, n_dig=n_dig),
-                  significance=sig, tightening=tight, paper_claim=claim, gain=gain, sources=sources, crb=crb)
+                  significance=sig, tightening=tight, paper_claim=claim, gain=gain, sources=sources, crb=crb,
+                  probing_force=force)

@@ -30,9 +30,14 @@ in all), which changes by about ``2 dE_rel`` of that (a few hundredths of a nano
 
 The load: the frame's own weight (standard gravity, bearings as the machine file says,
 :func:`errors.compensation.standard_frame`), evaluated at the nominal state (the sag moves it by
-micrometres, a second-order change). A known probing force is compensated too, but the machine
-file's (1 mN) bends the frame by nanometres, so its share of the modulus' error is
-below 1e-3 of the weight's and is left out.
+micrometres, a second-order change). A known probing force is compensated too, and the tubes'
+modulus and wall reach it the same way; the machine file's (1 mN) is left out of the columns: its
+share, computed with :func:`loaded_state` (the same columns under another load) by
+:func:`errors.budget.probing_force_share` (``budget --sources all``, ``probing_force``): alone at
+most 6.5e-9 of the volumetric variance (design values, mechanism and fused modes; the weight's:
+1.9e-2, so the force's columns are ~6e-4 of the weight's, across the legs where the weight is
+mostly along them), and with the weight it changes the
+elastic terms' share by at most 3.6e-5 of itself (the cross term, either sign of the force).
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from .compensation import (COMPENSATED_MODES, DeflectionBasis, deflection_basis,
                            elastic_angle_jacobian, standard_frame)
 from .parameters import INDEX
 
-__all__ = ["elastic_basis", "elastic_angle_map", "angle_errors", "ELASTIC_MODES"]
+__all__ = ["elastic_basis", "elastic_angle_map", "angle_errors", "ELASTIC_MODES", "loaded_state"]
 
 #: the modes the elastic terms reach (the compensated ones)
 ELASTIC_MODES = COMPENSATED_MODES
@@ -103,3 +108,16 @@ def paper_dz(state, dz_etheta, reference: int, other: int) -> np.ndarray:
     reference leg ``reference``: Eq 6's angle of that pair, as etheta (``dz_etheta`` = dz_j /
     d etheta, (...,))."""
     return dz_etheta[..., None] * elastic_angle_map(state)[..., pair_index(reference, other), :]
+
+
+def loaded_state(state, tip_force=None, *, gravity: bool = True):
+    """A copy of ``state`` (a new :class:`errors.NominalState`, the same points) whose elastic terms
+    (their angle map, so their Jacobian columns and nonlinear effect) are those of another load case
+    of the error model's frame: its weight (``gravity``) and/or a known tip force ``tip_force``
+    (..., 3) N (world); e.g. the probing force's share of them (``budget --sources all``)."""
+    from .compensation import deflection_basis as _basis
+    from .model import NominalState
+
+    new = NominalState(state.geometry, state.tip, state.motors, state.pivots, state.lengths)
+    _BASES[new] = _basis(standard_frame(state.geometry), _NominalPose(state), tip_force=tip_force, gravity=gravity)
+    return new

@@ -190,6 +190,11 @@ def _print(b) -> None:
         if rest:
             print(f"  halving any other instead: {rest}")
     pc = b.paper_claim
+    pf = b.probing_force
+    if pf is not None:
+        print(f"probing force ({1e3 * pf['force_N']:g} mN) in the elastic terms (their columns under it, computed): "
+              f"alone <= {pf['force_alone_max']:.2e} of the volumetric variance (the weight's: "
+              f"{pf['weight'][-1]:.2e}); with the weight it changes their share by <= {pf['change_max']:.1e} of itself")
     print("\npaper's design-value claim sigma = (70, 60, 50) nm; this model with the design values:")
     for mode in ("encoder", "paper"):
         d = pc[mode]

@@ -102,3 +102,30 @@ def test_the_angle_errors_are_the_closed_forms_response_for_the_true_tubes(geome
     for de, dw in ((0.03, 0.0), (0.0, 3e-4), (0.02, -1e-4)):
         assert 14.0 <= remainder(de, dw) / remainder(de / 4, dw / 4) <= 18.0, (de, dw)
     assert angle_errors(state, np.zeros(jacobian(state).shape[-1])) == 0.0
+
+
+def test_the_probing_forces_share_in_the_elastic_terms_is_computed(geometry, state):
+    """The elastic columns under another load (loaded_state): a tip force's are linear in it (10x the
+    force: 100x its variance alone), opposite forces' cross terms cancel (the mean of the +-F shares is
+    the weight's plus the force's alone), and the weight-only state's columns are the error model's.
+    The machine file's 1 mN: alone <= 1e-7 of the variance (measured 6.5e-9 at the 30 points)."""
+    from errors import probing_force_share
+    from errors.elastic import loaded_state
+
+    inputs = InputModel.from_table(geometry, "design", sources="all")
+    same = loaded_state(state)
+    np.testing.assert_allclose(jacobian(same, mode="mechanism")[..., INDEX.elastic],
+                               jacobian(state, mode="mechanism")[..., INDEX.elastic], rtol=1e-12, atol=0)
+    one = probing_force_share(state, inputs, mode="mechanism")
+    ten = probing_force_share(state, inputs, mode="mechanism", force=10 * one["force_N"])
+    assert one["force_N"] == geometry.probe.probing_force
+    for axis in "xyz":
+        np.testing.assert_allclose(ten["force_alone"][axis], 100 * np.array(one["force_alone"][axis]), rtol=1e-6)
+        mean = 0.5 * (np.array(ten["weight_and_force"]["+" + axis]) + np.array(ten["weight_and_force"]["-" + axis]))
+        # to 1e-6: the angle map is taken at the deflected chords (second order in the load); the cross
+        # term itself is ~4e-4 of the share at 10 mN
+        np.testing.assert_allclose(mean, np.array(ten["weight"]) + np.array(ten["force_alone"][axis]), rtol=1e-6)
+    assert 0 < one["force_alone_max"] < 1e-7 and 0 < one["change_max"] < 1e-3
+    assert one["weight"][-1] > 1e-3  # the weight's share: percent-level in the design values
+    assert probing_force_share(state, inputs, mode="encoder") is None
+    assert probing_force_share(state, InputModel.from_table(geometry, "design"), mode="mechanism") is None
