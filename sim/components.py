@@ -23,8 +23,8 @@ run-out changes by less than :data:`RUNOUT_TOL`: micrometres of run-out converge
 solves); after the sensors the lasers' readings get their linearity error. Quasi-static runs
 only (a dynamic run does not hold them). On the elastic frame the same edits wrap its equilibrium
 solve; each joint's run-out is taken at its own runner's rotation (the frame's rotation times its
-leg's bend, ~0.3 mrad: a few tens of nanometres of run-out at the profiles' 10 deg shortest
-wavelength), which on the rigid frame is the frame's.
+leg's bend, 0.1-0.3 mrad: about a nanometre of run-out, measured 1.4-1.5 nm at three of the 30
+points, ``tests/test_components.py``), which on the rigid frame is the frame's.
 """
 
 from __future__ import annotations

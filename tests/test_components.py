@@ -381,3 +381,32 @@ def test_the_components_sigma_is_the_twins_under_a_uniform_table(geometry):
         np.testing.assert_allclose(flat.sigma[INDEX.components], normal.sigma[INDEX.components], rtol=1e-15)
         eps = geometry.components.linearity.linearity
         assert flat.sigma[INDEX.linearity[0]] == pytest.approx(standard_uncertainty(eps), rel=1e-15)
+
+
+def test_on_the_elastic_frame_each_joint_runs_out_at_its_runners_rotation(geometry, nominal_run):
+    """Under gravity each leg bends (~0.3 mrad): its joint turns with its runner, not with the frame.
+    The pivots move by each joint's run-out at its own runner's rotation (the leg body's world
+    orientation from home), to the fixed point's tolerance; the frame's rotation alone would be off
+    by about a nanometre (measured 1.4-1.5 nm at three of the points, bends 0.13-0.16 mrad)."""
+    from kinematics import LEGS
+    from sim.components import rotation_vector
+    from sim.quaternions import quat_multiply
+
+    z = nominal_run[0][:3]
+    comp = ComponentErrors.draw(geometry, 22, ("runout",))
+    conj = np.array([1.0, -1.0, -1.0, -1.0])
+    for k in range(len(z)):
+        base = VirtualMachine(geometry, frame="elastic")
+        vm = VirtualMachine(geometry, Perturbation.none().with_components(comp), frame="elastic")
+        q0 = base.measure(z[k], random=False, approach=1)
+        q = vm.measure(z[k], random=False, approach=1)
+        m, d = vm.model, vm.data
+        home = m.qpos0[vm.template.layout.frame_q + 3:vm.template.layout.frame_q + 7]
+        legs = [m.body(f"leg_{leg}").id for leg in LEGS]
+        runner = np.stack([rotation_vector(quat_multiply(d.xquat[b], quat_multiply(home, m.body_quat[b]) * conj))
+                           for b in legs])
+        frame = rotation_vector(quat_multiply(d.qpos[vm.template.layout.frame_q + 3:][:4], home * conj))
+        shift = q.pivots_true - q0.pivots_true
+        np.testing.assert_allclose(shift, comp.joint_runout(runner), rtol=0, atol=1e-13)
+        assert np.max(np.abs(shift - comp.runout(frame))) > 5e-10
+        assert np.max(np.abs(runner - frame)) > 5e-5  # the legs' bend

@@ -41,9 +41,10 @@
     guides, joints, lasers and temperature field as on the rigid frame; its estimates are
     compensated for the frame's weight with the machine file's (nominal) tubes
     (:func:`errors.compensation.compensated_measure`, at the twin's gravity), and the AM under
-    test keeps the elastic terms. The equilibrium solves cost about four loop closures (a machine
-    with all sources at the 30 points: :data:`ELASTIC_SECONDS_PER_MACHINE`, measured), so
-    ``validate`` runs it on fewer machines (:data:`sim.validation.run.ELASTIC_MACHINES`).
+    test keeps the elastic terms. A machine costs about four of the rigid twin's (its equilibria
+    and a compile of its own tubes: 63 ms against 15 ms with all sources at the 30 points, three
+    modes, measured), so ``validate`` runs it on fewer machines
+    (:data:`sim.validation.run.ELASTIC_MACHINES`).
 
     The probe error ``ep`` is not drawn (it is kept out of the AM's parameters, as in the
     paper). The machines are measured in tasks of :data:`CHUNK_MACHINES`
