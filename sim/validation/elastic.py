@@ -40,8 +40,8 @@ nominal machine:
   change of the deflection that is not uniform (the bearings' share does not change with E, the
   wall moves the weight and the stiffness apart), 1e-12 m the equilibrium's limit.
 
-The geometric checks (:mod:`.nominal`, :mod:`.columns`, :mod:`.ensemble`, :mod:`.points30`)
-run on the rigid frame: the geometric model of the paper leaves the frame's deflection out, and
+The geometric checks (:mod:`.nominal`, :mod:`.columns`, :mod:`.ensemble` but its elastic-thermal
+ensembles, :mod:`.points30`) run on the rigid frame: the geometric model of the paper leaves the frame's deflection out, and
 the elastic twin's sag reaches the paper mode's estimate at first order (tens of um) and the
 encoder mode's at second order (measured here: ``encoder_uncompensated_max_m``, ~1 nm, the
 nominal agreement's limit).

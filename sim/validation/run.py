@@ -11,7 +11,9 @@ welded to the hub, ``VirtualMachine``'s default): they judge the paper's geometr
 leaves the frame's deflection out, and the elastic twin's sag reaches the paper mode's estimate
 at first order (tens of um before compensation) and the encoder mode's at second order (about
 1 nm, the nominal agreement's limit). The elastic checks run the physical machine, the elastic
-frame, and judge the closed form and the compensation against it.
+frame, and judge the closed form and the compensation against it; with ``sources="all"`` the
+ensembles on the elastic-thermal twin (the elastic frame with every source, its tubes drawn,
+:func:`~.ensemble.ensemble_check` with ``frame="elastic"``) judge the AM with the elastic terms.
 
 ``checks`` are the verdicts on the project's model, each against its stated limit.
 ``findings`` are other models judged by the same rules on the same machines (the paper's
