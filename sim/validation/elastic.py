@@ -13,13 +13,14 @@ nominal machine:
   the machine file's probing force in a seeded direction at the 30 points and ``configurations``
   random configurations across the workspace; every measuring mode's estimate compensated
   (:func:`errors.compensation.compensated_measure`, the machine file's frame at the twin's
-  gravity) is within 1 % of the uncompensated sag of the twin's tip: of the larger of the
-  frame's deflection at the tip (its displacement from the unloaded, weightless equilibrium)
-  and the mode's uncompensated error there. The paper mode's gain (up to 100) amplifies the
-  sag's angle change into millimetres, and the compensation's remainder by the same gain; the
-  encoder mode sees the sag only at second order (its uncompensated error, ~1 nm, is already far
-  below 1 % of the sag). Both ratios, to the deflection and to the uncompensated error, are
-  reported per mode. The paper mode only
+  gravity) is within 1 % of the uncompensated sag of the twin's tip, the frame's deflection at
+  the tip (its displacement from the unloaded, weightless equilibrium) itself. The paper mode's
+  gain (up to 100) amplifies the sag's angle change into millimetres, and the compensation's
+  remainder by the same gain: its fixed point (the angles evaluated at the estimate they move)
+  converges by ~1e-2 per pass there, so it is iterated to convergence (two passes left 2.0 % of
+  the deflection at a configuration of gain 91); the encoder mode sees the sag only at second
+  order (its uncompensated error, ~1 nm, is already far below 1 % of the sag). The ratio to the
+  uncompensated error is reported beside it. The paper mode only
   where its gain at the configuration (the rigid mechanism's at the encoders) is below
   :data:`kinematics.PAPER_GAIN_LIMIT`, as in the nominal agreement.
 
@@ -39,8 +40,8 @@ nominal machine:
   change of the deflection that is not uniform (the bearings' share does not change with E, the
   wall moves the weight and the stiffness apart), 1e-12 m the equilibrium's limit.
 
-The geometric checks (:mod:`.nominal`, :mod:`.columns`, :mod:`.ensemble`, :mod:`.points30`)
-run on the rigid frame: the geometric model of the paper leaves the frame's deflection out, and
+The geometric checks (:mod:`.nominal`, :mod:`.columns`, :mod:`.ensemble` but its elastic-thermal
+ensembles, :mod:`.points30`) run on the rigid frame: the geometric model of the paper leaves the frame's deflection out, and
 the elastic twin's sag reaches the paper mode's estimate at first order (tens of um) and the
 encoder mode's at second order (measured here: ``encoder_uncompensated_max_m``, ~1 nm, the
 nominal agreement's limit).
@@ -63,7 +64,7 @@ from kinematics import (MODES, PAPER_GAIN_LIMIT, Geometry, forward, inverse, len
 from .. import VirtualMachine
 from ..statics import equilibria, twin_compliance
 
-__all__ = ["ElasticCheck", "elastic_check", "COMPLIANCE_LIMIT", "EQUILIBRIUM_LIMIT", "COMPENSATION_LIMIT",
+__all__ = ["ElasticCheck", "elastic_check", "tubes_changed", "COMPLIANCE_LIMIT", "EQUILIBRIUM_LIMIT", "COMPENSATION_LIMIT",
            "ElasticColumnCheck", "elastic_column_check", "ELASTIC_COLUMN_DELTA", "ELASTIC_COLUMN_LIMIT"]
 
 COMPLIANCE_LIMIT = 0.01  # twin vs closed form, relative (spectral norm), every measuring point
@@ -111,14 +112,17 @@ class ElasticColumnCheck:
                 "passed_by_parameter": self.passed_by_parameter}
 
 
-def _tubes_changed(geometry: Geometry, name: str, value: float) -> Geometry:
-    """The machine with its tubes as the truth of ``name`` = ``value`` (model - truth)."""
+def tubes_changed(geometry: Geometry, delta: dict) -> Geometry:
+    """The machine with its tubes as the truth of the elastic terms ``delta`` ({"dE_rel": relative,
+    "dwall": m}, model - truth; a missing one 0): E (1 - dE_rel), wall - dwall."""
     legs = geometry.physics.legs
-    if name == "dE_rel":
-        legs = dataclasses.replace(legs, youngs_modulus=legs.youngs_modulus * (1.0 - value))
-    else:
-        legs = dataclasses.replace(legs, wall=legs.wall - value)
+    legs = dataclasses.replace(legs, youngs_modulus=legs.youngs_modulus * (1.0 - float(delta.get("dE_rel", 0.0))),
+                               wall=legs.wall - float(delta.get("dwall", 0.0)))
     return geometry.with_changes(physics=dataclasses.replace(geometry.physics, legs=legs))
+
+
+def _tubes_changed(geometry: Geometry, name: str, value: float) -> Geometry:
+    return tubes_changed(geometry, {name: value})
 
 
 def elastic_column_check(geometry: Geometry, *, points=None, delta=None, modes=MODES,
@@ -215,9 +219,9 @@ class ElasticCheck:
         return self.loop_residual_max <= self.equilibrium_limit and self.step_max <= self.equilibrium_limit
 
     def compensation_ratio(self, mode: str) -> np.ndarray:
-        """(n,) compensated residual / the uncompensated sag, the larger of the deflection and the
-        mode's uncompensated error (NaN where the mode is not used): the check's ratio."""
-        return self.compensated[mode] / np.maximum(self.deflection, self.uncompensated[mode])
+        """(n,) compensated residual / the uncompensated sag, the tip's deflection (NaN where the
+        mode is not used): the check's ratio."""
+        return self.compensated[mode] / self.deflection
 
     @property
     def compensation_passed(self) -> bool:
@@ -235,8 +239,8 @@ class ElasticCheck:
         sag = np.linalg.norm(self.sag_twin, axis=-1)
         modes = {m: {"uncompensated_max_m": float(np.nanmax(self.uncompensated[m])),
                      "compensated_max_m": float(np.nanmax(self.compensated[m])),
-                     "compensated_over_uncompensated_sag_max": float(np.nanmax(self.compensation_ratio(m))),
-                     "compensated_over_deflection_max": float(np.nanmax(self.compensated[m] / self.deflection)),
+                     "compensated_over_deflection_max": float(np.nanmax(self.compensation_ratio(m))),
+                     "configurations_over_limit": int(np.sum(self.compensation_ratio(m) > self.compensation_limit)),
                      "compensated_over_uncompensated_error_max": float(np.nanmax(self.compensated[m]
                                                                                 / self.uncompensated[m])),
                      "points_used": int(np.sum(np.isfinite(self.compensated[m])))} for m in self.compensated}
