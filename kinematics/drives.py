@@ -15,7 +15,7 @@ twin then refuses to run). SI units; a key's unit is in its name::
     [dynamics.spherical_joint]  coulomb_N_m, viscous_N_m_s, race_mass_kg, race_radius_m
     [dynamics.backlash]         gap_m                               (each motor's lost motion)
     [dynamics.integration]      integrator, timestep_s, loop_timeconst_s, loop_impedance,
-                                friction_timeconst_s
+                                friction_timeconst_s, solver_tolerance
 
 The servo is a position loop (PD) on each motor slide: with the moving mass ``m`` it drives
 (armature + carriage + runner + the spherical joint's race + a third of the frame) the gains are
@@ -44,7 +44,8 @@ DYNAMICS_KEYS = {
     "runner": {"coulomb_N", "viscous_N_s_m"},
     "spherical_joint": {"coulomb_N_m", "viscous_N_m_s", "race_mass_kg", "race_radius_m"},
     "backlash": {"gap_m"},
-    "integration": {"integrator", "timestep_s", "loop_timeconst_s", "loop_impedance", "friction_timeconst_s"},
+    "integration": {"integrator", "timestep_s", "loop_timeconst_s", "loop_impedance", "friction_timeconst_s",
+                    "solver_tolerance"},
 }
 
 
@@ -92,13 +93,15 @@ class Integration:
     """The dynamic twin's time stepping: MuJoCo ``integrator`` and ``timestep`` s; the loops'
     (welds') soft-constraint time constant ``loop_timeconst`` s and impedance ``loop_impedance``
     (solref, solimp dmin = dmax); ``friction_timeconst`` s of the friction rows (their solref:
-    how stiff the stick is)."""
+    how stiff the stick is); ``solver_tolerance``: MuJoCo's constraint solver stops when its
+    relative improvement falls below it (``opt.tolerance``; 0: all its iterations)."""
 
     integrator: str
     timestep: float
     loop_timeconst: float
     loop_impedance: float
     friction_timeconst: float
+    solver_tolerance: float = 1e-8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -162,7 +165,8 @@ def parse_dynamics(data: Mapping) -> Dynamics | None:
                               loop_impedance=_number(data, "dynamics.integration.loop_impedance", positive=True,
                                                      below=1.0),
                               friction_timeconst=_number(data, "dynamics.integration.friction_timeconst_s",
-                                                         positive=True))
+                                                         positive=True),
+                              solver_tolerance=_number(data, "dynamics.integration.solver_tolerance", below=1.0))
     return Dynamics(servo=servo, friction=friction, backlash_gap=_number(data, "dynamics.backlash.gap_m"),
                     integration=integration)
 
@@ -190,5 +194,5 @@ def dynamics_toml(d: Dynamics | None) -> list:
         "", "[dynamics.integration]",
         f'integrator = "{i.integrator}"', f"timestep_s = {_f(i.timestep)}",
         f"loop_timeconst_s = {_f(i.loop_timeconst)}", f"loop_impedance = {_f(i.loop_impedance)}",
-        f"friction_timeconst_s = {_f(i.friction_timeconst)}",
+        f"friction_timeconst_s = {_f(i.friction_timeconst)}", f"solver_tolerance = {_f(i.solver_tolerance)}",
     ]

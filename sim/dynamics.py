@@ -30,7 +30,7 @@ from .machine import VirtualMachine
 from .trajectories import Trajectory
 
 __all__ = ["DynamicRun", "run_trajectory", "servo_commands", "static_load", "path_load", "LOAD_KNOTS", "WARNING_NAMES",
-           "TwinModes", "linear_modes", "settle_time", "reversal", "REVERSAL_RAMP"]
+           "TwinModes", "linear_modes", "settle_time", "reversal", "REVERSAL_RAMP", "mechanism_inertia"]
 
 
 def _warning_names():
@@ -118,6 +118,7 @@ def _settings_dict(model) -> dict:
         "gravity": model.opt.gravity.tolist(),
         "runner_frictionloss": float(model.dof_frictionloss[model.joint("slide_a").dofadr[0]]),
         "runner_damping": float(model.dof_damping[model.joint("slide_a").dofadr[0]]),
+        "solver_tolerance": float(model.opt.tolerance),
     }
 
 
@@ -216,7 +217,7 @@ def _refuse_quasi_static_only(vm) -> None:
 
 
 def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = True,
-                   check_every: int = 50, progress=None, loop: bool = False) -> DynamicRun:
+                   check_every: int = 50, progress=None, loop: bool = False, load=None) -> DynamicRun:
     """Drive ``trajectory`` through ``vm``'s actuators and record every step.
 
     The steps run in C, in one ``mujoco.rollout`` of the machine's recording model (the same
@@ -233,6 +234,7 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     check_every : int    steps between checks of MuJoCo's warning counters (Python steps)
     progress : callable(done, total), optional
     loop : bool          the steps from Python (the reference the rollout is tested against)
+    load : (n, 3) N, optional   the feedforward's load in place of the static one (:func:`servo_commands`)
     """
     import mujoco
 
@@ -241,7 +243,7 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     if abs(m.opt.timestep - trajectory.dt) > 1e-15:
         raise SimInputError(f"trajectory dt {trajectory.dt} s differs from the model timestep {m.opt.timestep} s")
     n = len(trajectory.times)
-    ctrl = servo_commands(vm, trajectory)
+    ctrl = servo_commands(vm, trajectory, load=load)
     vm.reset()
     vm.measure(trajectory.motors[0], random=False, approach=1)  # consistent, at rest
     for qa, _, half in vm._backlash.values():
@@ -469,43 +471,100 @@ def settle_time(times, tips, end_index: int, threshold: float, *, end_time: floa
     return max(0.0, float(t[end_index + k] + frac * (t[end_index + k + 1] - t[end_index + k]) - origin))
 
 
-#: the sin^2 ramps of a reversal's approach (s): the loop's lag behind the stop's jerk enters the reversal
+def mechanism_inertia(vm: VirtualMachine, motors) -> tuple[np.ndarray, np.ndarray]:
+    """The mechanism's inertia and viscous damping reflected onto the motor slides at command
+    ``motors`` (3,) m of ``vm``'s quasi-static machine: ``(T^T M T, T^T D T)`` (3, 3) kg and N s/m,
+    ``T`` (nv, 3) the DOFs' velocity per unit slide velocity (the loops' constraint Jacobian
+    ``J_free v_free = -J_motor v_motor``; a backlash DOF closed, 0), ``M`` MuJoCo's full inertia
+    matrix (armature included) and ``D`` the DOFs' damping. Leaves ``vm`` at that state."""
+    import mujoco
+
+    z = np.asarray(motors, float)
+    if z.shape != (3,) or not np.all(np.isfinite(z)):
+        raise SimInputError(f"motors must be a finite 3-vector, got {motors!r}")
+    m, d = vm.model, vm.data
+    vm.reset()
+    vm.measure(z, random=False, approach=1)
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    lay = vm._layout
+    jac = np.zeros((d.nefc, m.nv))
+    if mujoco.mj_isSparse(m):
+        mujoco.mju_sparse2dense(jac, d.efc_J, d.efc_J_rownnz, d.efc_J_rowadr, d.efc_J_colind)
+    else:
+        jac = d.efc_J.reshape(d.nefc, m.nv).copy()
+    j = jac[:9]
+    motor_v = [int(m.joint(f"motor_{leg}").dofadr[0]) for leg in "abc"]
+    t = np.zeros((m.nv, 3))
+    t[motor_v, np.arange(3)] = 1.0
+    t[lay.free] = -np.linalg.solve(j[:, lay.free], j[:, motor_v])
+    full = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, full)
+    return t.T @ full @ t, t.T @ np.diag(m.dof_damping) @ t
+
+
+#: the sin^2 ramps of a reversal's approach (s)
 REVERSAL_RAMP = 0.4
 
 
 def reversal(vm: VirtualMachine, point, direction, distance: float, *, speed: float = 5e-4,
-             ramp: float = REVERSAL_RAMP, dwell: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+             ramp: float = REVERSAL_RAMP, dwell: float = 0.2, model_feedforward: bool = True,
+             runs: list | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The reversal (hysteresis) of the tip at ``point`` (3,) m approached along ``direction``
     (3,): a slow move of ``distance`` m onto the point from the - side minus one from the + side
     (rest to rest, sin^2 ramps of ``ramp`` s, ``speed`` m/s). Returns ``(at_stop, after_dwell)``
-    (3,) m: the difference when the command stops, and after ``dwell`` s at rest. MuJoCo's
-    friction is soft: at rest a stuck joint creeps and the second relaxes towards zero (by
-    ~1 % .. 80 % in 1 s, depending on the pose); an ideal Coulomb stick would keep the first.
+    (3,) m: the difference when the command stops, and after ``dwell`` s at rest. ``runs``: a
+    list that receives the two :class:`DynamicRun` (the + approach first).
 
-    The stop is not quasi-static: the feedforward's inertia is the servo's scalar
-    ``servo_mass`` (a vertical motion's), not the mechanism's inertia reflected onto the motors
-    along ``direction``, so at the end of the deceleration the loop still lags by ~ the mass
-    error times the ramp's final jerk (``speed pi^2 / (2 ramp^2)``) times ``2 zeta / w`` over
-    ``kp``, opposite for the two approaches, and the friction freezes it in: a part of the
-    reversal proportional to ``speed / ramp^2`` that the friction's closed form does not have
-    (measured at point 5 along y: 5.8 % of the friction's reversal at 0.2 s ramps, 1.5 % at
-    0.4 s; 11.6, 5.8, 2.9, 1.2 % at 1, 0.5, 0.25, 0.1 mm/s with 0.2 s ramps). Nor is the
-    friction's state at the stop always the plan's: a joint axis that turns slowly in the plan
-    (or not at all) ends with the sign the loops' dynamics give it."""
+    ``model_feedforward`` (with the settings' feedforward on): the command carries the
+    mechanism's own inertia and viscous damping reflected onto the motors
+    (:func:`mechanism_inertia` at the point, ``M a_c + D v_c`` in place of the scalar
+    ``servo_mass a_c``; over the approach's fraction of a millimetre they do not change), a
+    model-based feedforward: the loops then lag only by the Coulomb friction, constant while
+    the joints slide, and every friction keeps the sign of its rate in the plan to the stop
+    (with the scalar mass the loops' inertial lag, ~ the mass error times the ramp's end jerk
+    ``speed pi^2 / (2 ramp^2)``, moves the slowest joints at the end: the reversal then meets
+    the Coulomb closed form within 2.9 % over the 30 points, with this feedforward 0.5 %).
+    The machine file's solver tolerance matters as much: MuJoCo's default (1e-8) stops the
+    constraint solver early while the machine comes to rest and leaves the frictions' forces
+    wrong (27 % off the closed form at the worst point). With backlash in ``vm`` (joints
+    ``backlash_i``) each carriage sits in its gap on the side the motor pushes it to: under
+    gravity always the lower stop (the weight outweighs the friction), so that only an
+    unloaded drive adds its gap to the reversal (:func:`errors.backlash_reversal`)."""
+    from kinematics import inverse
+
     from .trajectories import move
 
     p = np.asarray(point, float)
     d = np.asarray(direction, float)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise SimInputError(f"point must be a finite 3-vector, got {point!r}")
     if d.shape != (3,) or not np.linalg.norm(d) > 0:
         raise SimInputError(f"direction must be a non-zero 3-vector, got {direction!r}")
-    if not distance > 0:
-        raise SimInputError(f"distance must be > 0 m, got {distance}")
+    for name, v in (("distance", distance), ("speed", speed), ("ramp", ramp)):
+        if not (np.isfinite(v) and v > 0):
+            raise SimInputError(f"{name} must be > 0, got {v}")
+    if not (np.isfinite(dwell) and dwell >= 0):
+        raise SimInputError(f"dwell must be >= 0 s, got {dwell}")
     d = d / np.linalg.norm(d)
     dt = vm.model.opt.timestep
+    s = vm.settings
+    inertia = None
+    if model_feedforward and s is not None and s.feedforward:
+        inertia = mechanism_inertia(vm, inverse(vm.geometry, p))
     stop, rest = [], []
     for sign in (1.0, -1.0):
         tr = move(vm.geometry, p - sign * distance * d, p, speed, dt, ramp=ramp, dwell=dwell)
-        run = run_trajectory(vm, tr, noise=False)
+        load = None
+        if inertia is not None:
+            x = vm.slide_positions(tr.motors)
+            v = np.gradient(x, dt, axis=0)
+            a = np.gradient(v, dt, axis=0)
+            mass, damping = inertia
+            load = path_load(vm, tr.motors) + a @ (mass - s.servo_mass * np.eye(3)).T + v @ damping.T
+        run = run_trajectory(vm, tr, noise=False, load=load)
+        if runs is not None:
+            runs.append(run)
         stop.append(run.tip_true[len(tr.times) - int(round(dwell / dt)) - 1])
         rest.append(run.tip_true[-1])
     return stop[0] - stop[1], rest[0] - rest[1]

@@ -150,7 +150,10 @@ def apply_settings(model, settings: ModelSettings) -> None:
         v = getattr(settings, name)
         if not (np.isfinite(v) and v >= 0):
             raise SimInputError(f"{name} must be >= 0, got {v}")
+    if not (np.isfinite(settings.solver_tolerance) and 0 <= settings.solver_tolerance < 1):
+        raise SimInputError(f"solver_tolerance must be in [0, 1), got {settings.solver_tolerance}")
     model.opt.timestep = settings.timestep
+    model.opt.tolerance = settings.solver_tolerance
     model.opt.integrator = INTEGRATORS[settings.integrator]
     model.opt.gravity[:] = (0.0, 0.0, settings.gravity)
     for i in range(model.neq):

@@ -111,6 +111,10 @@ class ModelSettings:
         not turn, so each joint turns with the frame; their torques act on the frame's three
         rotational DOFs (MuJoCo's per-DOF friction: a box, about the frame's own axes, where a
         joint's is a disc) and go to the rails; 0 by default.
+    solver_tolerance :
+        MuJoCo's constraint solver's ``opt.tolerance`` (its default 1e-8; the dynamic twin's from
+        the machine file: stopped early, the solver leaves the frictions' forces wrong while the
+        machine creeps to rest).
     servo_mass : kg
         The mass each motor's loop is tuned on (:meth:`from_geometry`); 0: not a tuned servo.
     feedforward : bool
@@ -135,6 +139,7 @@ class ModelSettings:
     feedforward: bool = False
     frame_frictionloss: float = 0.0
     frame_damping: float = 0.0
+    solver_tolerance: float = 1e-8
 
     def moving_mass(self, geometry: Geometry) -> float:
         """The mass on each motor slide in a vertical motion of the frame (kg): this armature and
@@ -163,7 +168,7 @@ class ModelSettings:
                    frame_frictionloss=3.0 * f.joint_coulomb if friction else 0.0,
                    frame_damping=3.0 * f.joint_viscous if friction else 0.0,
                    friction_solimp=(i.loop_impedance, i.loop_impedance, 0.001, 0.5, 2.0),
-                   feedforward=dyn.servo.feedforward)
+                   feedforward=dyn.servo.feedforward, solver_tolerance=i.solver_tolerance)
         mass = base.moving_mass(geometry)
         kp, kv = dyn.servo.gains(mass)
         return dataclasses.replace(base, **{"motor_kp": kp, "motor_kv": kv, "servo_mass": mass, **overrides})

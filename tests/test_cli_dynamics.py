@@ -55,22 +55,20 @@ def test_settle_times_are_ordered_by_threshold(capsys, tmp_path):
     assert np.pi * row["speed_m_s"] / (2 * row["ramp_s"]) == pytest.approx(row["peak_acceleration_m_s2"])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "point 0 along x: the twin 2.41 um, the closed form 2.57 um, 6.3 % apart (limit 5 %); 21 of the 60 x/y cases "
-    "are above 5 % (median 2.3 %, worst 27 %; tetracmm dynamics reversal --json). The closed form gives every "
-    "friction the sign of its rate in the plan; in the twin a joint axis that turns slowly in the plan (here the "
-    "frame's third axis, at 2.3 % of the second's rate) ends with the sign the loops' dynamics give it, the same "
-    "from both sides, and another stuck friction has partly relaxed (at the stop: 0.11 of its limit)"))
 def test_reversal_matches_the_closed_form(capsys):
+    """Point 0 along x and y: the twin (model-based feedforward, the solver to 1e-12) meets the
+    Coulomb closed form within 0.2 % (limit 5 %); the closed form with the frictions 10 % off
+    misses it."""
     out = _json(capsys, ["dynamics", "reversal", "--points", "1", "--json"])
     p = kin.measuring_points(G)[0]
     s = ModelSettings.from_geometry(G)
     pose = kin.forward(G, kin.inverse(G, p))
     for axis in (0, 1):
-        cf = servo_friction_reversal(G, pose, np.eye(3)[axis], s.runner_frictionloss, s.motor_kp,
-                                     joint_coulomb=s.frame_frictionloss)
         twin = np.array(out["reversal_vector_m"][0][axis])
-        assert np.linalg.norm(twin - cf) <= 0.05 * np.linalg.norm(cf) + 1e-9, (axis, twin, cf)
+        for scale, meets in ((1.0, True), (1.1, False), (0.9, False)):
+            cf = servo_friction_reversal(G, pose, np.eye(3)[axis], scale * s.runner_frictionloss, s.motor_kp,
+                                         joint_coulomb=scale * s.frame_frictionloss)
+            assert (np.linalg.norm(twin - cf) <= 0.05 * np.linalg.norm(cf)) == meets, (axis, scale, twin, cf)
     # x, y: the soft friction's creep at rest only relaxes the reversal
     assert np.all(np.array(out["reversal_after_dwell_m"])[:, :2] <= np.array(out["reversal_error_m"])[:, :2])
 
