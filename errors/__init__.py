@@ -57,7 +57,7 @@ from .compliance import FrameModel, TripodResponse, gravity_sag, relative_differ
 from .frame_modes import LEG_MASS_MODELS, TripodModes, tripod_mass, tripod_modes, tripod_stiffness
 from .dynamic_error import (DynamicErrorModel, RigidMotion, angular_jacobian, dynamic_error_model, estimate_error,
                             friction_reversal, length_jacobian, rigid_motion, runner_friction_force,
-                            servo_friction_reversal)
+                            servo_friction_reversal, friction_load, backlash_reversal)
 
 __all__ = [
     "FaultStatistic", "SyntheticReadings", "alarm_threshold", "detection_power", "fault_statistic",
@@ -83,5 +83,5 @@ __all__ = [
     "FrameModel", "TripodResponse", "gravity_sag", "relative_difference", "respond", "tip_compliance",
     "LEG_MASS_MODELS", "TripodModes", "tripod_mass", "tripod_modes", "tripod_stiffness",
     "DynamicErrorModel", "RigidMotion", "angular_jacobian", "dynamic_error_model", "estimate_error", "friction_reversal", "length_jacobian",
-    "rigid_motion", "runner_friction_force", "servo_friction_reversal",
+    "rigid_motion", "runner_friction_force", "servo_friction_reversal", "friction_load", "backlash_reversal",
 ]

@@ -41,7 +41,7 @@ from .exceptions import InputError
 
 __all__ = ["RigidMotion", "DynamicErrorModel", "rigid_motion", "runner_friction_force", "estimate_error",
            "dynamic_error_model", "friction_reversal", "length_jacobian", "angular_jacobian",
-           "servo_friction_reversal"]
+           "servo_friction_reversal", "friction_load", "backlash_reversal"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -206,6 +206,67 @@ def angular_jacobian(geometry: Geometry, pose, *, step: float = 1e-7) -> np.ndar
     return np.stack(cols, axis=-1)
 
 
+def friction_load(geometry: Geometry, pose, direction, coulomb: float, *, joint_coulomb: float = 0.0) -> np.ndarray:
+    """The generalized force (..., 3) N on the motor coordinates of the frictions left stuck by a
+    slow approach along ``direction`` (3,) to ``pose``: each sliding leg's runner friction
+    ``-F_c sign(dl_i)`` and the spherical joints' ``-C sign(R^T omega)`` about the frame's own
+    axes (:func:`servo_friction_reversal`), by virtual work ``Q_j = -F_c sum_i sign(dl_i) dl_i/dz_j
+    - C sum_k sign(w_k) dw_k/dz_j``. A leg or an axis that does not move in the plan (its rate
+    below 1e-6 per metre of tip motion: the differences' rounding) carries none."""
+    d = np.asarray(direction, float)
+    if d.shape != (3,) or not np.linalg.norm(d) > 0:
+        raise InputError(f"direction must be a non-zero 3-vector, got {direction!r}")
+    d = d / np.linalg.norm(d)
+    jt = motor_jacobian(geometry, pose)
+    dz = np.linalg.solve(jt, np.broadcast_to(d, np.shape(pose.tip))[..., None])[..., 0]
+    jl = length_jacobian(geometry, pose)
+    rate = np.einsum("...ij,...j->...i", jl, dz)
+    sliding = np.abs(rate) > 1e-6
+    q = -coulomb * np.einsum("...i,...ij->...j", np.where(sliding, np.sign(rate), 0.0), jl)
+    if joint_coulomb:
+        jw = np.einsum("...ki,...kj->...ij", np.asarray(pose.rotation, float), angular_jacobian(geometry, pose))
+        spin = np.einsum("...ij,...j->...i", jw, dz)
+        turning = np.abs(spin) > 1e-6
+        q = q - joint_coulomb * np.einsum("...i,...ij->...j", np.where(turning, np.sign(spin), 0.0), jw)
+    return q
+
+
+def backlash_reversal(geometry: Geometry, pose, direction, gap: float, static_load, coulomb: float, *,
+                      joint_coulomb: float = 0.0) -> np.ndarray:
+    """The tip's reversal (..., 3) m from each drive's lost motion ``gap`` m (between motor and
+    carriage, along the motor axis): after the approach along ``+direction`` the motor pushes its
+    carriage with ``F = tau - Q`` (``tau`` the ``static_load`` (..., 3) N it holds at rest, the
+    weight; ``Q`` the stuck frictions' load, :func:`friction_load`), after the opposite approach
+    with ``tau + Q``; the carriage rests on the stop it is pushed against, ``-gap/2 sign(F)``
+    from the motor (the lower stop when the motor lifts it). The reversal is the + approach minus
+    the - approach, through the mechanism's Jacobian: ``dtip/dz (-gap/2) (sign(tau - Q) -
+    sign(tau + Q)) / |motor direction|``. Under gravity ``|tau|`` (the weight, ~15 N) outweighs
+    ``|Q|`` (~0.1 N): both approaches end on the lower stop and the gap adds nothing; an unloaded
+    drive (``tau = 0``) lags behind its motion by half the gap (the paper's lost motion); one
+    carrying no force at all (no weight, no friction: ``|F| < 1e-9 N``) ends where the stop's
+    deceleration left it, half the gap ahead of its motor (a motor that does not move: in
+    place)."""
+    g = float(gap)
+    if not (np.isfinite(g) and g >= 0):
+        raise InputError(f"gap must be >= 0 m, got {gap!r}")
+    tau = np.asarray(static_load, float)
+    if tau.shape[-1:] != (3,) or not np.all(np.isfinite(tau)):
+        raise InputError(f"static_load must be finite with shape (..., 3), got {np.shape(static_load)}")
+    q = friction_load(geometry, pose, direction, coulomb, joint_coulomb=joint_coulomb)
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    jt = motor_jacobian(geometry, pose)
+    rate = np.linalg.solve(jt, np.broadcast_to(d, np.shape(pose.tip))[..., None])[..., 0]
+    # no force at rest (below 1e-9 N, rounding): the last push was the stop's deceleration, the
+    # motor holding its carriage back, which ends on the leading stop
+    eps = 1e-9
+    plus, minus = tau - q, tau + q
+    plus = np.where(np.abs(plus) > eps, plus, -rate)
+    minus = np.where(np.abs(minus) > eps, minus, rate)
+    scale = np.linalg.norm(np.asarray(geometry.motor_direction, float), axis=-1)
+    dz = -0.5 * g * (np.sign(plus) - np.sign(minus)) / scale
+    return np.einsum("...ij,...j->...i", jt, dz)
+
+
 def servo_friction_reversal(geometry: Geometry, pose, direction, coulomb: float, stiffness: float, *,
                             joint_coulomb: float = 0.0) -> np.ndarray:
     """The tip's reversal (..., 3) m from the runners' Coulomb friction ``coulomb`` N held by the
@@ -217,22 +278,7 @@ def servo_friction_reversal(geometry: Geometry, pose, direction, coulomb: float,
     approach minus the - approach, twice that. ``joint_coulomb`` N m: the spherical joints'
     friction, all three together, about each of the frame's own axes (``R^T omega``; the twin's
     box model), loading the motors with ``-C sign(R^T omega)^T R^T d omega/dz`` likewise."""
-    d = np.asarray(direction, float)
-    if d.shape != (3,) or not np.linalg.norm(d) > 0:
-        raise InputError(f"direction must be a non-zero 3-vector, got {direction!r}")
     if not (np.isfinite(stiffness) and stiffness > 0):
         raise InputError(f"stiffness must be > 0 N/m, got {stiffness}")
-    d = d / np.linalg.norm(d)
-    jt = motor_jacobian(geometry, pose)
-    dz = np.linalg.solve(jt, np.broadcast_to(d, np.shape(pose.tip))[..., None])[..., 0]
-    jl = length_jacobian(geometry, pose)
-    rate = np.einsum("...ij,...j->...i", jl, dz)
-    # a leg that does not slide (|dl/ds| below 1e-6: the differences' rounding) carries no friction
-    sliding = np.abs(rate) > 1e-6
-    q = -coulomb * np.einsum("...i,...ij->...j", np.where(sliding, np.sign(rate), 0.0), jl)
-    if joint_coulomb:
-        jw = np.einsum("...ki,...kj->...ij", np.asarray(pose.rotation, float), angular_jacobian(geometry, pose))
-        spin = np.einsum("...ij,...j->...i", jw, dz)
-        turning = np.abs(spin) > 1e-6
-        q = q - joint_coulomb * np.einsum("...i,...ij->...j", np.where(turning, np.sign(spin), 0.0), jw)
-    return 2.0 * np.einsum("...ij,...j->...i", jt, q / stiffness)
+    q = friction_load(geometry, pose, direction, coulomb, joint_coulomb=joint_coulomb)
+    return 2.0 * np.einsum("...ij,...j->...i", motor_jacobian(geometry, pose), q / stiffness)

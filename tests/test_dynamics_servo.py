@@ -117,9 +117,9 @@ def _undecided_bound(s, pose):
 
 def test_the_friction_reversal_against_the_closed_form(reversal_runs):
     """The runners' and the spherical joints' Coulomb friction over the servo stiffness it acts
-    through (virtual work, errors.servo_friction_reversal), when the motion stops: measured 0.5 %
-    (x, 1.50 um) and 1.5 % (y, 1.32 um) apart with sim.REVERSAL_RAMP's 0.4 s ramps; without the
-    joints' term 19 % and 20 % off. Along z no leg slides and the frame does not turn in the
+    through (virtual work, errors.servo_friction_reversal), when the motion stops: measured 0.12 %
+    (x, 1.50 um) and 0.03 % (y, 1.32 um) apart with sim.REVERSAL_RAMP's 0.4 s ramps and the
+    model-based feedforward; without the joints' term 19 % and 20 % off. Along z no leg slides and the frame does not turn in the
     plan: the closed form gives none; the twin 0.09 um, the friction caught by the loops' tiny
     differential motion, within the bound of every friction either way. After 0.2 s at rest
     MuJoCo's soft friction has crept: the reversal only shrinks."""
@@ -144,17 +144,22 @@ def test_the_friction_reversal_against_the_closed_form(reversal_runs):
 
 def test_the_reversal_gap_is_the_loops_lag_at_the_stop(reversal_runs):
     """What the twin has beyond the friction's closed form at the stop is dynamic, not a static
-    term the closed form lacks: the loop's lag behind the deceleration's final jerk (the
-    feedforward's scalar mass is not the mechanism's inertia along the approach), frozen in by
-    the friction, ~ speed / ramp^2. With the ramps halved it grows ~4 times (measured along y:
-    5.8 % of the closed form at 0.2 s ramps, 1.5 % at 0.4 s; 1.2 % at 0.2 s and 0.1 mm/s)."""
+    term the closed form lacks: with the servo's scalar mass as the feedforward's inertia the
+    loop lags behind the deceleration's final jerk, frozen in by the friction, ~ speed / ramp^2:
+    with the ramps halved it grows ~4 times (measured along y: 1.5 % of the closed form at 0.4 s
+    ramps, 5.8 % at 0.2 s, 22.8 % at 0.1 s). The model-based feedforward (the mechanism's
+    inertia, sim.mechanism_inertia) takes it out: 0.03 %, 0.07 %, 0.25 %."""
     s, p, twin = reversal_runs
     pose = kin.forward(G, kin.inverse(G, p))
     e = np.eye(3)[1]
     cf = servo_friction_reversal(G, pose, e, s.runner_frictionloss, s.motor_kp, joint_coulomb=s.frame_frictionloss)
-    abrupt, _ = reversal(VirtualMachine(G, settings=s), p, e, 2e-4, ramp=REVERSAL_RAMP / 2)
-    ratio = np.linalg.norm(abrupt - cf) / np.linalg.norm(twin[1][0] - cf)
+    vm = VirtualMachine(G, settings=s)
+    scalar = [reversal(vm, p, e, 2e-4, ramp=r, model_feedforward=False)[0] for r in (REVERSAL_RAMP, REVERSAL_RAMP / 2)]
+    ratio = np.linalg.norm(scalar[1] - cf) / np.linalg.norm(scalar[0] - cf)
     assert 3.0 < ratio < 5.0, ratio
+    model, _ = reversal(vm, p, e, 2e-4, ramp=REVERSAL_RAMP / 2)
+    assert np.linalg.norm(model - cf) < 0.05 * np.linalg.norm(scalar[1] - cf)
+    assert np.linalg.norm(twin[1][0] - cf) < 2e-3 * np.linalg.norm(cf)
 
 
 def test_runner_friction_alone_gives_no_vertical_reversal():
