@@ -28,7 +28,7 @@ procedure on the twin). Importing sim loads mujoco (rerun only when a recording 
 """
 
 from .dynamics import (REVERSAL_RAMP, DynamicRun, TwinModes, linear_modes, path_load, reversal, run_trajectory,
-                       servo_commands, settle_time, static_load)
+                       servo_commands, settle_time, static_load, mechanism_inertia)
 from .exceptions import (CalibrationInputError, ProjectionFailed, SimError, SimInputError, SimulationWarning,
                          UnknownElement)
 from .executor import Executor, SchedulerUnreachable, chunks, default_workers, executor, task_seeds
@@ -48,7 +48,7 @@ from .trajectories import build as build_trajectory
 
 __all__ = [
     "DynamicRun", "TwinModes", "linear_modes", "path_load", "reversal", "REVERSAL_RAMP", "run_trajectory", "servo_commands",
-    "settle_time", "static_load",
+    "settle_time", "static_load", "mechanism_inertia",
     "CalibrationInputError", "ProjectionFailed", "SimError", "SimInputError", "SimulationWarning", "UnknownElement",
     "Executor", "SchedulerUnreachable", "chunks", "default_workers", "executor", "task_seeds",
     "FAULTS", "Fault", "apply_to_readings", "measure_with_fault",

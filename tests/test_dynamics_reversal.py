@@ -1,0 +1,86 @@
+"""Backlash in the reversal study: the twin's carriages in their gaps (joints ``backlash_i``, the
+machine file's ``[dynamics.backlash]``) against ``errors.backlash_reversal``, with and without
+the drives' weight (point 0; each reversal two ~1 s runs)."""
+
+import numpy as np
+import pytest
+
+import kinematics as kin
+from errors import backlash_reversal, servo_friction_reversal
+from sim import ModelSettings, Perturbation, VirtualMachine, inject, reversal, static_load
+
+G = kin.load_geometry()
+GAP = G.dynamics.backlash_gap
+P = kin.measuring_points(G)[0]
+POSE = kin.forward(G, kin.inverse(G, P))
+
+
+def _machines(gravity):
+    s = ModelSettings.from_geometry(G, gravity=gravity)
+    plain = VirtualMachine(G, settings=s)
+    gapped = VirtualMachine(G, Perturbation.of(*(inject("em", leg, gap=GAP) for leg in "abc")), settings=s)
+    plain.reset()
+    plain.measure(POSE.motors, random=False, approach=1)
+    return s, plain, gapped, static_load(plain)
+
+
+def _closed_form(s, tau, axis, gap=GAP):
+    e = np.eye(3)[axis]
+    friction = servo_friction_reversal(G, POSE, e, s.runner_frictionloss, s.motor_kp,
+                                       joint_coulomb=s.frame_frictionloss)
+    return friction, backlash_reversal(G, POSE, e, gap, tau, s.runner_frictionloss, joint_coulomb=s.frame_frictionloss)
+
+
+def test_under_gravity_the_gap_adds_nothing():
+    """Each motor lifts its carriage (~16..21 N) far above the frictions' load (~0.1 N): both
+    approaches end on the lower stops. Measured: the twin's gap changes the reversal by 0.1 % of
+    it (2.2 nm of 2.54 um along x); the closed form's backlash part is exactly 0."""
+    s, plain, gapped, tau = _machines(ModelSettings().gravity)
+    assert np.all(tau > 1.0)
+    friction, gap = _closed_form(s, tau, 0)
+    assert np.all(gap == 0.0)
+    without, _ = reversal(plain, P, np.eye(3)[0], 2e-4)
+    with_gap, _ = reversal(gapped, P, np.eye(3)[0], 2e-4)
+    assert np.linalg.norm(with_gap - without) < 1e-2 * np.linalg.norm(friction)
+    assert np.linalg.norm(with_gap - friction) < 5e-2 * np.linalg.norm(friction)
+
+
+@pytest.fixture(scope="module")
+def unloaded():
+    """Gravity off (a counterbalanced machine): the carriages rest where friction and the stop
+    leave them."""
+    s, plain, gapped, tau = _machines(0.0)
+    runs = {axis: (reversal(plain, P, np.eye(3)[axis], 2e-4)[0], reversal(gapped, P, np.eye(3)[axis], 2e-4)[0])
+            for axis in (0, 2)}
+    return s, tau, runs
+
+
+def test_an_unloaded_drive_adds_its_gap_through_the_jacobian(unloaded):
+    """Along x each carriage lags behind its motor by half the gap (the frictions hold it back):
+    the twin's backlash part (with the gaps minus without) meets the closed form within 0.01 %
+    (2.0 um at a 1 um gap); the opposite sign, or a gap 10 % off, misses it by far more than 5 %.
+    The total meets friction + backlash within 5 %."""
+    s, tau, runs = unloaded
+    assert np.abs(tau).max() < 1e-9
+    without, with_gap = runs[0]
+    friction, gap = _closed_form(s, tau, 0)
+    part = with_gap - without
+    assert np.linalg.norm(gap) > 0.5 * GAP
+    assert np.linalg.norm(part - gap) < 5e-2 * np.linalg.norm(gap), (part, gap)
+    assert np.linalg.norm(part + gap) > np.linalg.norm(gap)
+    for scale in (0.9, 1.1):
+        _, off = _closed_form(s, tau, 0, gap=scale * GAP)
+        assert np.linalg.norm(part - off) > 5e-2 * np.linalg.norm(off)
+    assert np.linalg.norm(with_gap - friction - gap) < 5e-2 * np.linalg.norm(friction + gap)
+
+
+def test_a_drive_without_any_force_ends_ahead_of_its_motor(unloaded):
+    """Along z no leg slides and the frame does not turn: no friction, no weight; the stop's
+    deceleration leaves each carriage on its leading stop, the reversal the whole gap upward
+    (measured 0.99981 um of 1 um)."""
+    s, tau, runs = unloaded
+    without, with_gap = runs[2]
+    friction, gap = _closed_form(s, tau, 2)
+    assert np.abs(friction).max() == 0.0
+    assert gap == pytest.approx([0.0, 0.0, GAP], abs=1e-15)
+    assert np.linalg.norm(with_gap - without - gap) < 5e-2 * GAP
