@@ -232,7 +232,7 @@ def friction_load(geometry: Geometry, pose, direction, coulomb: float, *, joint_
 
 
 def backlash_reversal(geometry: Geometry, pose, direction, gap: float, static_load, coulomb: float, *,
-                      joint_coulomb: float = 0.0) -> np.ndarray:
+                      joint_coulomb: float = 0.0, inertial_load=None) -> np.ndarray:
     """The tip's reversal (..., 3) m from each drive's lost motion ``gap`` m (between motor and
     carriage, along the motor axis): after the approach along ``+direction`` the motor pushes its
     carriage with ``F = tau - Q`` (``tau`` the ``static_load`` (..., 3) N it holds at rest, the
@@ -245,7 +245,10 @@ def backlash_reversal(geometry: Geometry, pose, direction, gap: float, static_lo
     drive (``tau = 0``) lags behind its motion by half the gap (the paper's lost motion); one
     carrying no force at all (no weight, no friction: ``|F| < 1e-9 N``) ends where the stop's
     deceleration left it, half the gap ahead of its motor (a motor that does not move: in
-    place)."""
+    place). ``inertial_load`` (..., 3) N, optional: the largest load the stop's deceleration puts
+    on each drive (its reflected mass times its deceleration); a drive pushed by less than twice
+    it (and more than nothing) may leave its stop as it decelerates and end inside its gap, where
+    only the dynamics put it: the result is NaN there (no closed form)."""
     g = float(gap)
     if not (np.isfinite(g) and g >= 0):
         raise InputError(f"gap must be >= 0 m, got {gap!r}")
@@ -260,11 +263,18 @@ def backlash_reversal(geometry: Geometry, pose, direction, gap: float, static_lo
     # motor holding its carriage back, which ends on the leading stop
     eps = 1e-9
     plus, minus = tau - q, tau + q
+    undecided = np.zeros(np.shape(plus), bool)
+    if inertial_load is not None:
+        m_a = np.abs(np.asarray(inertial_load, float))
+        undecided = ((np.abs(plus) > eps) & (np.abs(plus) < 2 * m_a)) | ((np.abs(minus) > eps) & (np.abs(minus) < 2 * m_a))
     plus = np.where(np.abs(plus) > eps, plus, -rate)
     minus = np.where(np.abs(minus) > eps, minus, rate)
     scale = np.linalg.norm(np.asarray(geometry.motor_direction, float), axis=-1)
     dz = -0.5 * g * (np.sign(plus) - np.sign(minus)) / scale
-    return np.einsum("...ij,...j->...i", jt, dz)
+    out = np.einsum("...ij,...j->...i", jt, dz)
+    if g > 0:
+        out = np.where(np.any(undecided & (np.abs(rate) > 0), axis=-1)[..., None], np.nan, out)
+    return out
 
 
 def servo_friction_reversal(geometry: Geometry, pose, direction, coulomb: float, stiffness: float, *,

@@ -1,4 +1,5 @@
-"""Figures of ``tetracmm dynamics``: settle time against move length, reversal error per point."""
+"""Figures of ``tetracmm dynamics``: settle time against move length, reversal error per point,
+the natural frequencies (and their map over the 30 points)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 
 from .figures import new_figure, save
 
-__all__ = ["settle_figure", "reversal_figure"]
+__all__ = ["settle_figure", "reversal_figure", "modes_figure"]
 
 
 def settle_figure(result: dict, path) -> Path:
@@ -33,7 +34,7 @@ def reversal_figure(result: dict, path) -> Path:
     fig, ax = new_figure(figsize=(9, 4.2))
     stop = np.array(result["reversal_error_m"]) * 1e6
     rest = np.array(result["reversal_after_dwell_m"]) * 1e6
-    cf = np.array(result["closed_form_m"]) * 1e6
+    cf = np.array(result["closed_form_m"], float) * 1e6  # None (no closed form): NaN
     n = np.arange(1, len(stop) + 1)
     for a, (name, colour) in enumerate(zip(result["axes"], ("C0", "C1", "C2"))):
         ax.plot(n, stop[:, a], "o", color=colour, label=f"{name}: twin at the stop")
@@ -43,4 +44,31 @@ def reversal_figure(result: dict, path) -> Path:
     ax.set_ylabel("reversal error (um)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, ncol=3)
+    return save(fig, path)
+
+
+def modes_figure(result: dict, path) -> Path:
+    """The natural frequencies at the pose (the servo-held twin's and the elastic frame's) and,
+    with the map, the first frequency of both at each measuring point."""
+    has_map = "map" in result
+    fig, axes = new_figure(ncols=2 if has_map else 1, figsize=(10, 4.2) if has_map else (6.4, 4.2))
+    ax = axes[0] if has_map else axes
+    twin = np.array(result["frequencies_hz"])
+    frame = np.array(result["frame"]["frequencies_hz"])
+    ax.bar(np.arange(1, len(twin) + 1) - 0.2, twin, width=0.4, label="twin (servo-held rigid frame)")
+    ax.bar(np.arange(1, len(frame) + 1) + 0.2, frame, width=0.4, label="elastic frame (closed form, motors held)")
+    ax.set_xlabel("mode")
+    ax.set_ylabel("natural frequency (Hz)")
+    ax.set_title(f"tip at {np.round(np.array(result['tip_m']) * 1e3, 1).tolist()} mm")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    if has_map:
+        ax = axes[1]
+        n = np.arange(1, len(result["map"]["twin_first_hz"]) + 1)
+        ax.plot(n, result["map"]["twin_first_hz"], "o-", label="twin")
+        ax.plot(n, result["map"]["frame_first_hz"], "s-", label="elastic frame")
+        ax.set_xlabel("measuring point")
+        ax.set_ylabel("first natural frequency (Hz)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
     return save(fig, path)

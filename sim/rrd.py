@@ -20,6 +20,14 @@ Entities:
   ``point`` timeline: ``legs`` the legs' deflected shapes magnified M times (line strips, apex to
   runner), ``legs_unloaded`` the weightless frame's, ``sag`` the tip's sag vector (magnified, an
   arrow from the weightless tip), ``tip``; float64 scalars ``elastic/sag_{x,y,z}_m``
+* ``reversal/{plus,minus}/...`` (:func:`write_reversal_rrd`, ``tetracmm dynamics reversal``) - the
+  two approaches of one reversal on the ``step``/``sim_time`` timelines: float64 scalars
+  ``motor_{a,b,c}_{command,encoder}_m`` (commanded vs actual) and ``tip_{x,y,z}_m`` (the true tip
+  minus the point); ``world/reversal_x<M>`` the point and the two approaches' end points at the
+  stop, their offsets from the point magnified M times; ``events`` the stops and the reversal
+* ``modes/<name>_<k>/...`` (:func:`write_modes_rrd`, ``tetracmm dynamics modes``) - each mode's
+  shape animated over one period on the ``mode_phase`` timeline: the legs (pivot to
+  tip) with the tip's (and the pivots') motion magnified, the rest pose in grey
 
 Timelines: ``step`` (sequence) and ``sim_time`` (duration, s). A blueprint is saved in the file.
 """
@@ -34,7 +42,8 @@ import numpy as np
 
 from .quaternions import quat_to_matrix, to_xyzw
 
-__all__ = ["write_rrd", "log_run", "log_elastic", "body_meshes", "open_recording", "APPLICATION_ID"]
+__all__ = ["write_rrd", "log_run", "log_elastic", "body_meshes", "open_recording", "APPLICATION_ID",
+           "write_reversal_rrd", "write_modes_rrd"]
 
 APPLICATION_ID = "tetracmm"
 
@@ -240,3 +249,100 @@ def log_elastic(rec, shapes, unloaded, unloaded_tips, sag, magnification: float,
         rec.send_columns(f"elastic/sag_{name}_m", indexes=idx,
                          columns=rr.Scalars.columns(scalars=np.asarray(sag[:, a], dtype=np.float64)))
     return root
+
+
+def write_reversal_rrd(path, runs, point, stop_index: int, *, magnification: float = 1e4, metadata=None,
+                       recording_id=None) -> Path:
+    """Write the two approaches ``runs`` (the + approach first, :func:`sim.reversal`'s ``runs=``)
+    onto ``point`` (3,) m to the ``.rrd`` at ``path``: commanded vs actual motors and the tip's
+    offset from the point (float64 scalars), the end points at the stop (sample ``stop_index``)
+    with their offsets magnified ``magnification`` times, the stops and the reversal as events
+    (entities: module docstring). Returns the path."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    from .exceptions import SimInputError
+
+    if len(runs) != 2:
+        raise SimInputError(f"a reversal has two approaches, got {len(runs)} runs")
+    p = np.asarray(point, float)
+    blueprint = rrb.Blueprint(rrb.Horizontal(
+        rrb.Spatial3DView(origin=f"/world/reversal_x{magnification:g}", name="end points (offsets magnified)"),
+        rrb.Vertical(rrb.TimeSeriesView(origin="/reversal", name="motors and tip (m)"),
+                     rrb.TextLogView(origin="/events", name="events"))), collapse_panels=True)
+    rec = open_recording(path, blueprint, recording_id)
+    root = f"world/reversal_x{magnification:g}"
+    ends = [run.tip_true[stop_index] for run in runs]
+    with rec:
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for name, run in zip(("plus", "minus"), runs):
+            n = run.steps
+            idx = [rr.TimeColumn("step", sequence=np.arange(n)), rr.TimeColumn("sim_time", duration=run.times)]
+            series = {f"tip_{a}_m": run.tip_true[:, k] - p[k] for k, a in enumerate("xyz")}
+            for j, leg in enumerate("abc"):
+                series[f"motor_{leg}_command_m"] = run.motors[:, j]
+                series[f"motor_{leg}_encoder_m"] = run.encoders[:, j]
+            for key, values in series.items():
+                rec.log(f"reversal/{name}/{key}", rr.SeriesLines(names=f"{name} {key}"), static=True)
+                rec.send_columns(f"reversal/{name}/{key}", indexes=idx,
+                                 columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
+            rec.log(f"{root}/{name}_approach", rr.LineStrips3D(
+                [p + magnification * (run.tip_true[:stop_index + 1] - p)],
+                colors=[[40, 160, 40] if name == "plus" else [200, 60, 60]]), static=True)
+        rec.log(f"{root}/point", rr.Points3D([p], radii=[2e-4], colors=[[120, 120, 255]], labels=["point"]),
+                static=True)
+        rec.log(f"{root}/ends", rr.Points3D([p + magnification * (e - p) for e in ends], radii=[2e-4, 2e-4],
+                                            colors=[[40, 160, 40], [200, 60, 60]], labels=["+ approach", "- approach"]),
+                static=True)
+        rev = ends[0] - ends[1]
+        text = [f"+ approach stops (tip {np.round((ends[0] - p) * 1e9, 1).tolist()} nm from the point)",
+                f"- approach stops (tip {np.round((ends[1] - p) * 1e9, 1).tolist()} nm from the point)",
+                f"reversal {np.linalg.norm(rev) * 1e6:.4f} um, vector {np.round(rev * 1e9, 2).tolist()} nm"]
+        t_stop = float(runs[0].times[stop_index])
+        rec.send_columns("events", indexes=[rr.TimeColumn("step", sequence=[stop_index] * 3),
+                                            rr.TimeColumn("sim_time", duration=[t_stop] * 3)],
+                         columns=rr.TextLog.columns(text=text))
+        if metadata:
+            rec.log("run", rr.AnyValues(**{k: (json.dumps(v) if isinstance(v, (dict, list)) else v)
+                                           for k, v in metadata.items()}), static=True)
+    return Path(path)
+
+
+def write_modes_rrd(path, tip, pivots, modes, *, frames: int = 32, magnification: float = 0.01,
+                    metadata=None, recording_id=None) -> Path:
+    """Write mode shapes animated to the ``.rrd`` at ``path``: ``tip`` (3,) m and ``pivots``
+    (3, 3) m the rest pose; ``modes`` a list of ``(name, frequency Hz, tip shape (3,), pivot
+    shapes (3, 3))`` (unit-scaled shapes; the pivots' zero when the motors are held). Each mode
+    moves ``magnification`` m times its shape times ``sin(2 pi k / frames)`` on the ``mode_phase``
+    timeline (one period in ``frames`` frames); the legs drawn pivot to tip. Returns the path."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    tip = np.asarray(tip, float)
+    piv = np.asarray(pivots, float)
+    blueprint = rrb.Blueprint(rrb.Spatial3DView(origin="/modes", name=f"mode shapes (x {magnification:g} m)"),
+                              collapse_panels=True)
+    rec = open_recording(path, blueprint, recording_id)
+    with rec:
+        rec.log("modes", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log("modes/note", rr.TextDocument(f"Each mode's shape (unit tip motion) scaled to {magnification:g} m "
+                                              "and animated over one period on the mode_phase timeline."), static=True)
+        for k, (name, freq, shape, pivot_shape) in enumerate(modes):
+            ent = f"modes/{name}_{freq:.2f}Hz"
+            rec.log(f"{ent}/rest", rr.LineStrips3D([[pv, tip] for pv in piv], colors=[[150, 150, 150]] * 3,
+                                                   radii=5e-4), static=True)
+            ps = np.zeros((3, 3)) if pivot_shape is None else np.asarray(pivot_shape, float)
+            for f in range(frames):
+                rec.set_time("mode_phase", sequence=f)
+                s = magnification * np.sin(2 * np.pi * f / frames)
+                t_k = tip + s * np.asarray(shape, float)
+                p_k = piv + s * ps
+                rec.log(f"{ent}/legs", rr.LineStrips3D([[pv, t_k] for pv in p_k],
+                                                       colors=[[230, 120, 40], [60, 160, 230], [120, 200, 80]],
+                                                       radii=1e-3))
+                rec.log(f"{ent}/tip", rr.Points3D([t_k], radii=[2e-3], colors=[[220, 30, 30]],
+                                                  labels=[f"{name} {freq:.2f} Hz"]))
+        if metadata:
+            rec.log("run", rr.AnyValues(**{k: (json.dumps(v) if isinstance(v, (dict, list)) else v)
+                                           for k, v in metadata.items()}), static=True)
+    return Path(path)

@@ -55,11 +55,47 @@ def test_settle_times_are_ordered_by_threshold(capsys, tmp_path):
     assert np.pi * row["speed_m_s"] / (2 * row["ramp_s"]) == pytest.approx(row["peak_acceleration_m_s2"])
 
 
-def test_reversal_matches_the_closed_form(capsys):
+def test_modes_figure_and_recording(capsys, tmp_path):
+    """--png: the frequencies and the map; --rrd: every mode (the twin's three, the frame's first
+    three) animated over one period, the tip at the mode's amplitude along its shape."""
+    from rerun.chunk import RrdReader
+
+    png, rrd = tmp_path / "modes.png", tmp_path / "modes.rrd"
+    out = _json(capsys, ["dynamics", "modes", "--map", "--json", "--png", str(png), "--rrd", str(rrd)])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    summary = RrdReader(str(rrd)).store().summary()
+    names = [f"/modes/twin_{k + 1}_{f:.2f}Hz/tip" for k, f in enumerate(out["frequencies_hz"])]
+    names += [f"/modes/frame_{k + 1}_{f:.2f}Hz/legs" for k, f in enumerate(out["frame"]["frequencies_hz"][:3])]
+    assert all(n in summary for n in names), (names, summary)
+    (tip,) = RrdReader(str(rrd)).store().stream().filter(content=names[0], components="Points3D:positions")
+    pos = np.array([p[0] for p in tip.to_record_batch().column("Points3D:positions").to_pylist()], float)
+    home = np.array(out["tip_m"])
+    from scripts.cmd_dynamics import MODE_AMPLITUDE_M
+
+    # float32 positions: the excursions are +- the amplitude along the shape (sin over the period)
+    shape = MODE_AMPLITUDE_M * np.array(out["mode_shapes"][0])
+    assert len(pos) == 32
+    assert np.allclose(pos[8] - home, shape, atol=1e-5) and np.allclose(pos[24] - home, -shape, atol=1e-5)
+
+
+def test_reversal_matches_the_closed_form(capsys, tmp_path):
     """Point 0 along x and y: the twin (model-based feedforward, the solver to 1e-12) meets the
     Coulomb closed form within 0.2 % (limit 5 %); the closed form with the frictions 10 % off
-    misses it."""
-    out = _json(capsys, ["dynamics", "reversal", "--points", "1", "--json"])
+    misses it. The recording has both approaches' commanded and actual motors and the reversal."""
+    from rerun.chunk import RrdReader
+
+    png, rrd = tmp_path / "reversal.png", tmp_path / "reversal.rrd"
+    out = _json(capsys, ["dynamics", "reversal", "--points", "1", "--json", "--png", str(png), "--rrd", str(rrd)])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    store = RrdReader(str(rrd)).store()
+    summary = store.summary()
+    assert all(f"/reversal/{side}/motor_{leg}_{kind}_m" in summary for side in ("plus", "minus") for leg in "abc"
+               for kind in ("command", "encoder"))
+    (events,) = store.stream().filter(content="/events", components="TextLog:text")
+    text = [x[0] for x in events.to_record_batch().column("TextLog:text").to_pylist()]
+    rev = np.linalg.norm(out["reversal_vector_m"][0][0])
+    assert any(f"reversal {rev * 1e6:.4f} um" in line for line in text), text
+    assert max(out["closed_form_difference"][0][:2]) < 0.05
     p = kin.measuring_points(G)[0]
     s = ModelSettings.from_geometry(G)
     pose = kin.forward(G, kin.inverse(G, p))
