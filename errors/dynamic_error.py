@@ -259,6 +259,8 @@ def backlash_reversal(geometry: Geometry, pose, direction, gap: float, static_lo
     d = np.asarray(direction, float) / np.linalg.norm(direction)
     jt = motor_jacobian(geometry, pose)
     rate = np.linalg.solve(jt, np.broadcast_to(d, np.shape(pose.tip))[..., None])[..., 0]
+    # a motor that does not move (its rate below 1e-9 of the fastest one's: the solve's rounding) is still
+    rate = np.where(np.abs(rate) > 1e-9 * np.max(np.abs(rate), axis=-1, keepdims=True), rate, 0.0)
     # no force at rest (below 1e-9 N, rounding): the last push was the stop's deceleration, the
     # motor holding its carriage back, which ends on the leading stop
     eps = 1e-9

@@ -84,3 +84,30 @@ def test_a_drive_without_any_force_ends_ahead_of_its_motor(unloaded):
     assert np.abs(friction).max() == 0.0
     assert gap == pytest.approx([0.0, 0.0, GAP], abs=1e-15)
     assert np.linalg.norm(with_gap - without - gap) < 5e-2 * GAP
+
+
+def test_the_backlash_closed_form():
+    """Opposite approaches give opposite reversals; a motor that does not move (point 13 along y:
+    motor a, its rate the solve's rounding) adds nothing; a weight far above the frictions' load
+    gives none; an unloaded drive pushed by less than twice the stop's inertial load has no
+    closed form (NaN); a negative gap is refused."""
+    from errors import InputError, friction_load
+
+    s = ModelSettings.from_geometry(G)
+    c, j = s.runner_frictionloss, s.frame_frictionloss
+    pose = kin.forward(G, kin.inverse(G, kin.measuring_points(G)[13]))
+    r = backlash_reversal(G, pose, [0.0, 1.0, 0.0], GAP, np.zeros(3), c, joint_coulomb=j)
+    assert np.allclose(backlash_reversal(G, pose, [0.0, -1.0, 0.0], GAP, np.zeros(3), c, joint_coulomb=j), -r,
+                       atol=1e-20)
+    dz = np.linalg.solve(kin.motor_jacobian(G, pose), [0.0, 1.0, 0.0])
+    assert abs(dz[0]) < 1e-12 and np.abs(r[[0, 2]]).max() < 1e-18 and abs(r[1]) > 0.5 * GAP
+    # each moving carriage half its gap behind its motor, both ways: -J gap sign(dz) where the friction opposes it
+    assert np.allclose(r, kin.motor_jacobian(G, pose) @ (-GAP * np.sign(np.round(dz, 9))), atol=1e-18)
+    assert np.all(backlash_reversal(G, pose, [0.0, 1.0, 0.0], GAP, np.full(3, 15.0), c, joint_coulomb=j) == 0.0)
+    q = np.abs(friction_load(G, pose, [0.0, 1.0, 0.0], c, joint_coulomb=j))
+    assert np.all(np.isnan(backlash_reversal(G, pose, [0.0, 1.0, 0.0], GAP, np.zeros(3), c, joint_coulomb=j,
+                                             inertial_load=q)))
+    assert np.allclose(backlash_reversal(G, pose, [0.0, 1.0, 0.0], GAP, np.zeros(3), c, joint_coulomb=j,
+                                         inertial_load=0.4 * q), r, atol=1e-20)
+    with pytest.raises(InputError, match="gap"):
+        backlash_reversal(G, pose, [0.0, 1.0, 0.0], -1e-6, np.zeros(3), c)
