@@ -6,11 +6,14 @@ own vibrations are reported from the closed-form model (the hub on the tripod's 
 ``errors.tripod_modes``) beside the twin's servo-held modes.
 
 - ``modes``     the twin's oscillating modes at a pose (``sim.linear_modes``) and the elastic
-                frame's (closed form); ``--map``: the first frequency of both at the 30 points
+                frame's (closed form); ``--map``: the first frequency of both at the 30 points;
+                ``--png`` the frequencies (and the map), ``--rrd`` the mode shapes animated
 - ``settle``    point-to-point moves along x with sin^2 velocity ramps at a stated acceleration;
                 the time after the move until the tip stays within 1 um and 0.1 um
-- ``reversal``  each measuring point approached from +- along each axis: the reversal error
-                from the runners' friction, twin and closed form (``errors.servo_friction_reversal``)
+- ``reversal``  each measuring point (or ``--at`` one) approached from +- along each axis: the
+                reversal error from the runners' and joints' friction (and with ``--backlash`` the
+                drives' gaps), twin and closed form (``errors.servo_friction_reversal``,
+                ``errors.backlash_reversal``); ``--rrd`` the first point's two approaches along x
 """
 
 from __future__ import annotations

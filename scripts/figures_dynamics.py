@@ -59,6 +59,7 @@ def modes_figure(result: dict, path) -> Path:
     ax.bar(np.arange(1, len(frame) + 1) + 0.2, frame, width=0.4, label="elastic frame (closed form, motors held)")
     ax.set_xlabel("mode")
     ax.set_ylabel("natural frequency (Hz)")
+    ax.set_yscale("log")
     ax.set_title(f"tip at {np.round(np.array(result['tip_m']) * 1e3, 1).tolist()} mm")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
