@@ -527,7 +527,8 @@ def reversal(vm: VirtualMachine, point, direction, distance: float, *, speed: fl
     the Coulomb closed form within 2.9 % over the 30 points, with this feedforward 0.5 %).
     The machine file's solver tolerance matters as much: MuJoCo's default (1e-8) stops the
     constraint solver early while the machine comes to rest and leaves the frictions' forces
-    wrong (27 % off the closed form at the worst point). With backlash in ``vm`` (joints
+    wrong (with the scalar mass 21 of the 60 x/y cases above 5 %, worst 27 %; with this
+    feedforward 7, worst 12 %). With backlash in ``vm`` (joints
     ``backlash_i``) each carriage sits in its gap on the side the motor pushes it to: under
     gravity always the lower stop (the weight outweighs the friction), so that only an
     unloaded drive adds its gap to the reversal (:func:`errors.backlash_reversal`)."""

@@ -119,9 +119,10 @@ def test_the_friction_reversal_against_the_closed_form(reversal_runs):
     """The runners' and the spherical joints' Coulomb friction over the servo stiffness it acts
     through (virtual work, errors.servo_friction_reversal), when the motion stops: measured 0.12 %
     (x, 1.50 um) and 0.03 % (y, 1.32 um) apart with sim.REVERSAL_RAMP's 0.4 s ramps and the
-    model-based feedforward; without the joints' term 19 % and 20 % off. Along z no leg slides and the frame does not turn in the
-    plan: the closed form gives none; the twin 0.09 um, the friction caught by the loops' tiny
-    differential motion, within the bound of every friction either way. After 0.2 s at rest
+    model-based feedforward; without the joints' term 19 % and 20 % off. Along z no leg slides
+    and the frame does not turn in the plan: the closed form gives none; the twin 0.19 nm (0.09 um
+    with the solver stopped at MuJoCo's default tolerance), within the bound of every friction
+    either way. After 0.2 s at rest
     MuJoCo's soft friction has crept: the reversal only shrinks."""
     s, p, twin = reversal_runs
     pose = kin.forward(G, kin.inverse(G, p))
