@@ -235,8 +235,9 @@ def backlash_reversal(geometry: Geometry, pose, direction, gap: float, static_lo
                       joint_coulomb: float = 0.0, inertial_load=None) -> np.ndarray:
     """The tip's reversal (..., 3) m from each drive's lost motion ``gap`` m (between motor and
     carriage, along the motor axis): after the approach along ``+direction`` the motor pushes its
-    carriage with ``F = tau - Q`` (``tau`` the ``static_load`` (..., 3) N it holds at rest, the
-    weight; ``Q`` the stuck frictions' load, :func:`friction_load`), after the opposite approach
+    carriage with ``F = tau - Q`` (``tau`` the ``static_load`` (..., 3) N it holds at rest along
+    its axis, the weight; ``Q`` the stuck frictions' load, :func:`friction_load`, over
+    ``|motor direction|``), after the opposite approach
     with ``tau + Q``; the carriage rests on the stop it is pushed against, ``-gap/2 sign(F)``
     from the motor (the lower stop when the motor lifts it). The reversal is the + approach minus
     the - approach, through the mechanism's Jacobian: ``dtip/dz (-gap/2) (sign(tau - Q) -
@@ -255,7 +256,9 @@ def backlash_reversal(geometry: Geometry, pose, direction, gap: float, static_lo
     tau = np.asarray(static_load, float)
     if tau.shape[-1:] != (3,) or not np.all(np.isfinite(tau)):
         raise InputError(f"static_load must be finite with shape (..., 3), got {np.shape(static_load)}")
-    q = friction_load(geometry, pose, direction, coulomb, joint_coulomb=joint_coulomb)
+    scale = np.linalg.norm(np.asarray(geometry.motor_direction, float), axis=-1)
+    # the frictions' load per motor coordinate as a force along each motor's axis (its slide)
+    q = friction_load(geometry, pose, direction, coulomb, joint_coulomb=joint_coulomb) / scale
     d = np.asarray(direction, float) / np.linalg.norm(direction)
     jt = motor_jacobian(geometry, pose)
     rate = np.linalg.solve(jt, np.broadcast_to(d, np.shape(pose.tip))[..., None])[..., 0]
@@ -271,7 +274,6 @@ def backlash_reversal(geometry: Geometry, pose, direction, gap: float, static_lo
         undecided = ((np.abs(plus) > eps) & (np.abs(plus) < 2 * m_a)) | ((np.abs(minus) > eps) & (np.abs(minus) < 2 * m_a))
     plus = np.where(np.abs(plus) > eps, plus, -rate)
     minus = np.where(np.abs(minus) > eps, minus, rate)
-    scale = np.linalg.norm(np.asarray(geometry.motor_direction, float), axis=-1)
     dz = -0.5 * g * (np.sign(plus) - np.sign(minus)) / scale
     out = np.einsum("...ij,...j->...i", jt, dz)
     if g > 0:
