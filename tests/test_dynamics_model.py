@@ -57,6 +57,8 @@ def test_the_dynamics_settings_and_the_servo_gains():
     ("dynamics.integration.integrator", "leapfrog"),
     ("dynamics.integration.timestep_s", 0.0),
     ("dynamics.integration.loop_impedance", 1.0),
+    ("dynamics.integration.solver_tolerance", -1e-12),
+    ("dynamics.integration.solver_tolerance", 1.0),
     ("dynamics.runner.colour", "red"),
 ])
 def test_bad_dynamics_settings_raise_config_error_naming_the_key(path, value):

@@ -60,6 +60,11 @@ def test_the_servo_gains_come_from_the_machine_file():
     assert s.frame_frictionloss == pytest.approx(3 * G.dynamics.friction.joint_coulomb, rel=1e-15)
     assert s.timestep == G.dynamics.integration.timestep and s.integrator == G.dynamics.integration.integrator
     assert ModelSettings.from_geometry(G, friction=False).runner_frictionloss == 0.0
+    # the constraint solver's tolerance reaches both compiled models (the rollouts run the recorder's)
+    vm = VirtualMachine(G, settings=s)
+    assert s.solver_tolerance == G.dynamics.integration.solver_tolerance == 1e-12
+    assert vm.model.opt.tolerance == vm.recorder.model.opt.tolerance == s.solver_tolerance
+    assert VirtualMachine(G).model.opt.tolerance == ModelSettings().solver_tolerance == 1e-8  # MuJoCo's default
 
 
 def test_the_servo_step_response_against_the_closed_form(sag_runs):
