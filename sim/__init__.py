@@ -28,7 +28,7 @@ procedure on the twin). Importing sim loads mujoco (rerun only when a recording 
 """
 
 from .dynamics import (REVERSAL_RAMP, DynamicRun, TwinModes, linear_modes, path_load, reversal, run_trajectory,
-                       servo_commands, settle_time, static_load)
+                       servo_commands, settle_time, static_load, mechanism_inertia)
 from .exceptions import (CalibrationInputError, ProjectionFailed, SimError, SimInputError, SimulationWarning,
                          UnknownElement)
 from .executor import Executor, SchedulerUnreachable, chunks, default_workers, executor, task_seeds
@@ -39,7 +39,7 @@ from .mjcf import MACHINE_XML, SCENE_XML, ModelSettings, generated_files, refere
 from .quaternions import quat_to_matrix, rotation_to_quat
 from .components import COMPONENT_SOURCES, ComponentErrors
 from .perturb import ALL_SOURCES, DEFAULT_RANDOM_SHARE, PARAMETERS, SOURCES, Injection, Perturbation, inject
-from .rrd import log_elastic, log_run, open_recording, write_rrd
+from .rrd import log_elastic, log_run, open_recording, write_modes_rrd, write_reversal_rrd, write_rrd
 from .seeding import independent_seeds
 from .statics import ComplianceSurvey, Equilibria, compliance_survey, equilibria, leg_shapes, twin_compliance
 from .trajectories import TRAJECTORIES, Trajectory
@@ -48,7 +48,7 @@ from .trajectories import build as build_trajectory
 
 __all__ = [
     "DynamicRun", "TwinModes", "linear_modes", "path_load", "reversal", "REVERSAL_RAMP", "run_trajectory", "servo_commands",
-    "settle_time", "static_load",
+    "settle_time", "static_load", "mechanism_inertia",
     "CalibrationInputError", "ProjectionFailed", "SimError", "SimInputError", "SimulationWarning", "UnknownElement",
     "Executor", "SchedulerUnreachable", "chunks", "default_workers", "executor", "task_seeds",
     "FAULTS", "Fault", "apply_to_readings", "measure_with_fault",
@@ -58,7 +58,7 @@ __all__ = [
     "rotation_to_quat", "write_model",
     "ALL_SOURCES", "COMPONENT_SOURCES", "ComponentErrors",
     "DEFAULT_RANDOM_SHARE", "PARAMETERS", "SOURCES", "Injection", "Perturbation", "inject",
-    "log_elastic", "log_run", "open_recording", "write_rrd",
+    "log_elastic", "log_run", "open_recording", "write_rrd", "write_reversal_rrd", "write_modes_rrd",
     "independent_seeds",
     "ComplianceSurvey", "Equilibria", "compliance_survey", "equilibria", "leg_shapes", "twin_compliance",
     "TRAJECTORIES", "Trajectory", "build_trajectory", "move_trajectory",
