@@ -6,7 +6,7 @@ import json
 import math
 from pathlib import Path
 
-from .common import Progress, UsageError, add_executor_arguments, dump_json, make_executor
+from .common import CLI_MODES, Progress, UsageError, add_executor_arguments, dump_json, make_executor
 
 __all__ = ["register", "PARAMETER_NAMES", "OBJECTIVE_NAMES", "DEFAULT_RESOLUTION"]
 
@@ -34,7 +34,8 @@ def register(sub) -> None:
     p.add_argument("--machines", type=int, default=0, metavar="M",
                    help="also an ensemble check of M >= 10 twins per admissible design (default 0: none)")
     p.add_argument("--seed", type=int, default=0, help="seed of every design's ensemble (default 0)")
-    p.add_argument("--mode", choices=("encoder", "paper"), default="encoder", help="measuring mode of the AM")
+    p.add_argument("--mode", choices=CLI_MODES, default="encoder",
+                   help="measuring mode of the AM and the ensemble (default encoder; fused: at the Cramér-Rao bound)")
     p.add_argument("--objective", choices=OBJECTIVE_NAMES, default="min-error-with-cube",
                    help="what the best design is (default min-error-with-cube)")
     p.add_argument("--resolution", type=float, default=DEFAULT_RESOLUTION, metavar="M",

@@ -122,3 +122,26 @@ def test_the_command_lists_what_the_library_knows():
     assert cmd_sweep.PARAMETER_NAMES == tuple(PARAMETERS)
     assert cmd_sweep.OBJECTIVE_NAMES == tuple(sorted(OBJECTIVES))
     assert cmd_sweep.DEFAULT_RESOLUTION == SWEEP_RESOLUTION
+
+
+def test_a_sweep_in_the_fused_mode_is_that_mode_s_am_and_below_the_encoder_mode(tmp_path, capsys):
+    """--mode offers every measuring mode: a one-design sweep in the fused mode holds the fused AM of
+    that design (computed directly), which (at the Cramér-Rao bound) lies below the encoder mode's."""
+    runs = {}
+    for mode in ("fused", "encoder"):
+        out = tmp_path / mode
+        assert main(["sweep", "--param", "theta_deg=68:68:1", "--mode", mode, "--workers", "1", "--out", str(out),
+                     "--json"]) == 0
+        capsys.readouterr()
+        runs[mode] = read_sweep(out / "sweep.nc")
+    ds = runs["fused"]
+    assert ds.attrs["mode"] == "fused" and float(ds["admissible"].values[0]) == 1
+    g = kin.load_geometry()
+    ws = kin.compute_workspace(g, resolution=SWEEP_RESOLUTION, check_pitch=0.005)
+    state = NominalState.from_tips(g, cube_grid(ws.cube_100mm_center))
+    am = analytic_model(state, InputModel.from_table(g, "design"), mode="fused")
+    assert float(ds["am_vol3sigma_mean_m"].values[0]) == pytest.approx(np.mean(am.volumetric_3sigma), rel=1e-12)
+    assert float(ds["am_vol3sigma_max_m"].values[0]) == pytest.approx(np.max(am.volumetric_3sigma), rel=1e-12)
+    enc = runs["encoder"]
+    assert np.all(am.volumetric_3sigma < analytic_model(state, InputModel.from_table(g, "design")).volumetric_3sigma)
+    assert float(ds["am_vol3sigma_mean_m"].values[0]) < float(enc["am_vol3sigma_mean_m"].values[0])

@@ -7,7 +7,8 @@ Per design (:func:`evaluate_design`, one task):
   whether the paper's 100 mm cube fits;
 * where it fits, the design cube: the 100 mm cube the workspace places nearest the home tip.
   On a 5 x 5 x 5 grid in it: the AM's volumetric 3 sigma (Eq 10, the ``--values`` column of
-  Table 1, encoder mode unless asked), its mean and max, and the largest paper-mode gain;
+  Table 1, in ``mode``, one of :data:`kinematics.MODES`: encoder unless asked), its mean and max,
+  and the largest paper-mode gain;
 * with ``machines`` M >= 10, an ensemble check (``sim.validation.ensemble_check``) of M
   virtual machines at the 30 measuring points moved to the design cube's centre: passed, and
   the largest and median s / sigma_AM. Every design draws its machines from the same seed
