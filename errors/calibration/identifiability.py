@@ -1,13 +1,12 @@
 """Full-parameter calibration, identifiability: SVD, condition number, null space, what to fix.
 
-them with an analytic Jacobian.
-
 Identifiability. The parameters are scaled to metre equivalents (:data:`PARAMETER_SCALE`:
 slopes times the half motor stroke, angles times the home leg length, both from the Geometry), the weighted
 Jacobian's SVD gives the condition number and the null space (singular values below
 ``rtol * s_max``), and QR with column pivoting chooses the parameters to fix (held at their
 prior values) in place of each unidentifiable combination. With the master CMM's frame as
 the coordinate system (set up as in §5.3) all 21 are identifiable from poses that move every
+motor.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from kinematics import Geometry
 from .jacobians import scaled_jacobian
 from .model import BORE_NAMES, FRAME_NAMES, GEOMETRY_PARAMETER_NAMES, CalibrationData
 
-__all__ = ["Identifiability", "identifiability"]
+__all__ = ["Identifiability", "identifiability", "analyse"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -66,6 +65,14 @@ def identifiability(geometry: Geometry, data: CalibrationData, *, frame: bool = 
     if not use_lasers:
         jac = jac.reshape(len(data.encoders), 6, -1)[:, :3].reshape(-1, jac.shape[-1])
     names = GEOMETRY_PARAMETER_NAMES + (BORE_NAMES if bore is not None else ()) + (FRAME_NAMES if frame else ())
+    return analyse(jac, names, rtol=rtol, max_sigma=max_sigma)
+
+
+def analyse(jac, names, *, rtol: float = 1e-8, max_sigma: float = 1e-3) -> Identifiability:
+    """The analysis of :func:`identifiability` on any weighted, scaled Jacobian ``jac`` (rows, p)
+    whose columns are the parameters ``names`` (e.g. the fused residuals' reduced Jacobian,
+    :func:`~.fused_residuals.fused_identifiability`)."""
+    jac = np.asarray(jac, dtype=float)
     sv, vt = np.linalg.svd(jac, full_matrices=True)[1:]
     rank = int(np.sum(sv > max(rtol * sv[0], 1.0 / max_sigma)))
     null = vt[rank:]

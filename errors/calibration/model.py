@@ -72,6 +72,9 @@ class CalibrationData:
         Motor encoders, laser readings r_i, and the master CMM's tip.
     sigma_cmm : m            standard deviation of each CMM coordinate
     sigma_laser : m          standard deviation of a laser reading
+    sigma_encoder : m        standard deviation of an encoder reading (0: exact; the encoder-mode
+                             identification takes the encoders as exact whatever it is, the fused
+                             residuals' identification, :mod:`.fused_residuals`, weights them by it)
     """
 
     encoders: np.ndarray
@@ -79,6 +82,7 @@ class CalibrationData:
     tip_cmm: np.ndarray
     sigma_cmm: float
     sigma_laser: float
+    sigma_encoder: float = 0.0
 
     def __post_init__(self):
         arrs = [np.asarray(getattr(self, k), dtype=float) for k in ("encoders", "lasers", "tip_cmm")]
@@ -89,8 +93,9 @@ class CalibrationData:
             raise IdentificationError("calibration data must be finite")
         for k, a in zip(("encoders", "lasers", "tip_cmm"), arrs):
             object.__setattr__(self, k, a)
-        if not (self.sigma_cmm >= 0 and self.sigma_laser >= 0):
-            raise IdentificationError(f"sigmas must be >= 0, got {self.sigma_cmm}, {self.sigma_laser}")
+        if not (self.sigma_cmm >= 0 and self.sigma_laser >= 0 and self.sigma_encoder >= 0):
+            raise IdentificationError(f"sigmas must be >= 0, got {self.sigma_cmm}, {self.sigma_laser}, "
+                                      f"{self.sigma_encoder}")
 
     def weights(self) -> np.ndarray:
         """1/sigma of the 6 residuals of a pose (tip x, y, z, laser a, b, c), (6,) 1/m."""

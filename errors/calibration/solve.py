@@ -19,7 +19,11 @@ from .identifiability import Identifiability, identifiability
 from .jacobians import bore_jacobian, identification_jacobian
 from .model import CalibrationData, geometry_from_vector, geometry_vector, parameter_scale, predict
 
-__all__ = ["Calibration", "calibrate"]
+__all__ = ["Calibration", "calibrate", "ENCODER_RESIDUALS"]
+
+#: what :attr:`Calibration.residuals` says of :func:`calibrate` (JSON ``identified_with``)
+ENCODER_RESIDUALS = ("encoder-mode residuals (the encoders taken as exact): the master CMM's tips and the laser "
+                     "readings the mechanism predicts at the encoders")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -41,6 +45,11 @@ class Calibration:
     covariance_all : (21 + 6, 21 + 6) or None   the joint covariance of the 21 parameters and the
                                    bore offsets (``bore_offsets=True``; the fused mode's weights
                                    on a calibrated machine, :mod:`errors.calibration.readings`)
+    residuals : str                the equations that identified the parameters (:data:`ENCODER_RESIDUALS`
+                                   here; :data:`~.fused_residuals.FUSED_RESIDUALS` for
+                                   :func:`~.fused_residuals.fused_calibrate`)
+    states : (n, 3) m or None      the motor coordinates estimated per pose (the fused residuals'
+                                   identification; None here: the encoders taken as exact)
     """
 
     geometry: Geometry
@@ -55,6 +64,12 @@ class Calibration:
     bore: np.ndarray | None = None
     bore_sigma: np.ndarray | None = None
     covariance_all: np.ndarray | None = None
+    residuals: str = ""
+    states: np.ndarray | None = None
+
+    def __post_init__(self):
+        if not self.residuals:
+            object.__setattr__(self, "residuals", ENCODER_RESIDUALS)
 
 
 def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, bore_offsets: bool = False,
