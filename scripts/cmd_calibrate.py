@@ -33,7 +33,11 @@ def register(sub) -> None:
                    "calibrated FILE` and `--config FILE acceptance`)")
     p.add_argument("--mode", choices=CLI_MODES, default="encoder",
                    help="measuring mode of the held-out error with sensor noise after the full calibration "
-                        "(default encoder; the JSON's rms_after_full_by_mode_m has every mode)")
+                        "(default encoder; the JSON's rms_after_full_by_mode_m has every mode); fused also "
+                        "identifies the geometry from the fused residuals (all six readings noisy, the state per "
+                        "pose estimated under the frame's constraints, with the master CMM's tips) and compares "
+                        "it with the encoder-mode identification and the self-calibration from the readings "
+                        "alone (JSON identified_with, calibrations)")
     p.add_argument("--json", action="store_true", help="JSON in SI units")
     add_executor_arguments(p)
     p.set_defaults(run=run)
@@ -85,7 +89,9 @@ def _run(args, g, ex) -> int:
 
             factory = functools.partial(SimMachine.draw, sources=ALL_SOURCES)
         machine = factory(g, args.values, rng)
-        rep = calibrate_machine(machine, poses=args.poses, repeats=args.repeats, held_out=args.held_out, rng=rng)
+        identification = "fused" if args.mode == "fused" else "encoder"
+        rep = calibrate_machine(machine, poses=args.poses, repeats=args.repeats, held_out=args.held_out, rng=rng,
+                                identification=identification)
         if toml:
             toml.write_text(rep.full.geometry.to_toml())
             write_record(record, rep.full, machine, values=args.values, seed=args.seed, kind=args.machine,
@@ -96,7 +102,7 @@ def _run(args, g, ex) -> int:
             study = payoff_study(g, values=args.values, seeds=range(args.seed, args.seed + args.machines),
                                  poses=args.poses, repeats=args.repeats, held_out=min(args.held_out, 100),
                                  machine_factory=factory, progress=progress,
-                                 executor=ex if ex.workers > 1 else None)
+                                 executor=ex if ex.workers > 1 else None, identification=identification)
             progress.close()
     out = rep.to_dict()
     label = "MuJoCo virtual machine" if args.machine == "mujoco" else "kinematic stand-in"
@@ -119,6 +125,7 @@ def _run(args, g, ex) -> int:
     print(f"full calib.    {len(rep.motors)} poses x {args.repeats} readings, condition number "
           f"{rep.full.identifiability.condition_number:.1f}, chi2/dof {rep.full.chi2_per_dof:.3f}, "
           f"fixed: {', '.join(rep.full.identifiability.fixed) or 'none'}")
+    print(f"identified by  {rep.full.residuals}")
     print("parameter    truth-nominal   paper-truth +- sigma   full-truth +- sigma   (um, um/m, urad)")
     nominal = geometry_vector(g)
     for k, name in enumerate(GEOMETRY_PARAMETER_NAMES):
@@ -141,6 +148,15 @@ def _run(args, g, ex) -> int:
         others = ", ".join(f"{m} {v * um:.3f} um" for m, v in by_mode.items() if m != args.mode and v is not None)
         print(f"  {args.mode + ' mode':20s} RMS {by_mode[args.mode] * um:8.3f} um   with sensor noise, the calibrated "
               f"geometry and bore offsets (the other modes: {others})")
+    if rep.calibrations:
+        print("the same measurements identified three ways: held-out RMS with sensor noise (um); the fused mode's "
+              "tips best rigidly moved onto the truth in brackets")
+        for key, c in rep.calibrations.items():
+            m = c["rms_after_full_by_mode_m"] or {}
+            rigid = c["rms_after_full_fused_rigid_m"]
+            print(f"  {key:8s} rank {c['rank']}/{c['parameters']}, chi2/dof {c['chi2_per_dof']:.3f}: encoder mode "
+                  f"{m.get('encoder', float('nan')) * um:9.3f}, fused mode {m.get('fused', float('nan')) * um:9.4f} "
+                  f"({(rigid if rigid is not None else float('nan')) * um:.4f}); fixed: {', '.join(c['fixed']) or 'none'}")
     if study is not None:
         s = out["study"]
         print(f"pay-off over {s['machines']} machines: RMS nominal {s['rms_before_m_median'] * um:.2f} um, paper "

@@ -157,3 +157,27 @@ def test_bad_input():
         fused_residuals(NOMINAL, data, z[:4])
     with pytest.raises(IdentificationError, match="sigmas"):
         CalibrationData(z, z, z, 1e-6, 1e-6, -1.0)
+
+
+def test_the_twin_without_noise_is_recovered_from_its_fused_residuals():
+    """The MuJoCo twin with injected pivot, bore, dead-distance and leg-rotation errors (Table 1's actual
+    column; the sources the 27 parameters describe), sensors noise-free: the fused residuals with the CMM's
+    tips recover the 21 parameters and the bore offsets of an independent fit on 60 other poses to 1e-9 m."""
+    from sim import Perturbation
+    from sim.calibration import SimMachine, pose_pool
+
+    machine = SimMachine(NOMINAL, Perturbation.draw(NOMINAL, "actual", seed=3, sources=("es", "eb", "ed", "etheta")),
+                         seed=4)
+
+    def noise_free(n, seed):
+        r = machine.run(pose_pool(NOMINAL, n, np.random.default_rng(seed)), noise=False)
+        return CalibrationData(r.encoders, r.lasers, r.tip, SIG_CMM, SIG_LASER, SIG_ENC)
+
+    reference = calibrate(NOMINAL, noise_free(60, 5), bore_offsets=True)
+    assert reference.residual_rms_tip < 1e-12  # the twin is exactly this model
+    truth = reference.vector
+    assert np.max(np.abs(truth - geometry_vector(NOMINAL)) * SCALE) > 1e-5  # the errors are there to find
+    cal = fused_calibrate(NOMINAL, noise_free(40, 6), bore_offsets=True)
+    assert cal.identifiability.fixed == ()
+    assert np.max(np.abs(cal.vector - truth) * SCALE) <= 1e-9
+    assert np.max(np.abs(cal.bore - reference.bore)) <= 1e-9

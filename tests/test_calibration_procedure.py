@@ -123,6 +123,25 @@ def test_mujoco_virtual_machine(tmp_path, capsys):
     assert d["rms_after_full_m"] * 5 < d["rms_before_m"]
     assert abs(d["rms_after_full_noisy_m"] / d["rms_noise_floor_m"] - 1) < 0.2
     assert load_geometry(out).name.endswith("(calibrated: full, 60 poses)")
+    # --mode fused identifies with the fused residuals and the master CMM, beside the encoder-mode
+    # identification and the self-calibration of the same measurements
+    assert d["identification"] == "fused" and d["identified_with"].startswith("fused residuals (all six")
+    cals = d["calibrations"]
+    assert set(cals) == {"encoder", "fused", "self"} and cals["fused"]["identified_with"] == d["identified_with"]
+    assert cals["fused"]["rms_after_full_by_mode_m"] == by_mode
+    for key in ("encoder", "fused"):
+        assert cals[key]["rank"] == cals[key]["parameters"] == 27 and cals[key]["fixed"] == []
+    # the encoders (0.2 um) are 50 times better than the lasers: treating them as exact loses nothing, the two
+    # identifications' held-out errors agree to 2 % (fused mode; the encoder mode is the lasers' noise)
+    enc, fus = cals["encoder"]["rms_after_full_by_mode_m"], cals["fused"]["rms_after_full_by_mode_m"]
+    assert fus["fused"] == pytest.approx(enc["fused"], rel=0.02) and fus["encoder"] == pytest.approx(enc["encoder"], rel=0.02)
+    # the readings alone do not see the machine's placement: reported as unidentifiable, held, and the
+    # self-calibrated machine measures worse even after the best rigid motion onto the truth
+    self_cal = cals["self"]
+    assert self_cal["rank"] < 27 and len(self_cal["fixed"]) == 27 - self_cal["rank"]
+    assert len(self_cal["unidentifiable_combinations"]) == 27 - self_cal["rank"]
+    assert self_cal["rms_after_full_fused_rigid_m"] > 2 * cals["fused"]["rms_after_full_fused_rigid_m"]
+    assert json.loads(out.with_suffix(".state.json").read_text())["identified_with"] == d["identified_with"]
 
 
 def test_calibrated_readings_reject_bad_input():

@@ -105,15 +105,19 @@ def _geometry_differences(g: Geometry, z, bore, h: float = 1e-7) -> np.ndarray:
     return np.stack(cols, -1)
 
 
-def fused_residuals(geometry: Geometry, data: CalibrationData, states, *, reference: bool = True, bore=None):
+def fused_residuals(geometry: Geometry, data: CalibrationData, states, *, reference: bool = True, bore=None,
+                    jacobians: bool = True):
     """The residuals at geometry, bore offsets and states z_k (n, 3) m, unweighted (SI, m):
     ``(residual (n, k), d residual / d theta (n, k, p), d residual / d z (n, k, 3))``, rows per pose
     encoders, lasers and (``reference``) the CMM tip, predicted minus observed (k = 9 or 6);
-    p = 21 (+ 6 with ``bore``)."""
+    p = 21 (+ 6 with ``bore``); ``jacobians=False``: the residual only (None, None)."""
     z = np.asarray(states, dtype=float)
     if z.shape != data.encoders.shape:
         raise IdentificationError(f"states must have the encoders' shape {data.encoders.shape}, got {z.shape}")
     tip, las = predict(geometry, z, bore)
+    rows = [z - data.encoders, las - data.lasers] + ([tip - data.tip_cmm] if reference else [])
+    if not jacobians:
+        return np.concatenate(rows, -1), None, None
     if bore is None or not np.any(bore):
         _, _, jt = identification_jacobian(geometry, z)  # (n, 6: tip, lasers, 21)
     else:  # the bores bend the mechanism's closure: the 21 columns of that mechanism
@@ -122,7 +126,6 @@ def fused_residuals(geometry: Geometry, data: CalibrationData, states, *, refere
         jt = np.concatenate([jt, bore_jacobian(geometry, z, bore)], axis=-1)
     jz = _state_jacobian(geometry, z, bore)
     n, p = len(z), jt.shape[-1]
-    rows = [z - data.encoders, las - data.lasers] + ([tip - data.tip_cmm] if reference else [])
     d_theta = [np.zeros((n, 3, p)), jt[:, 3:]] + ([jt[:, :3]] if reference else [])
     d_z = [np.broadcast_to(np.eye(3), (n, 3, 3)), jz[:, 3:]] + ([jz[:, :3]] if reference else [])
     return np.concatenate(rows, -1), np.concatenate(d_theta, -2), np.concatenate(d_z, -2)
@@ -184,7 +187,7 @@ def fused_calibrate(prior: Geometry, data: CalibrationData, *, reference: bool =
 
     def fun(x):
         g, b, z = at(x)
-        return (fused_residuals(g, data, z, reference=reference, bore=b)[0] * w).ravel()
+        return (fused_residuals(g, data, z, reference=reference, bore=b, jacobians=False)[0] * w).ravel()
 
     def jac(x):
         g, b, z = at(x)
@@ -200,12 +203,13 @@ def fused_calibrate(prior: Geometry, data: CalibrationData, *, reference: bool =
                                        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200)
     g, b, z = at(sol.x)
     res, jt, jz = fused_residuals(g, data, z, reference=reference, bore=b)
-    red = _reduced(jt * w[:, None] / scale, jz * w[:, None]).reshape(n * k, -1)[:, free]
+    red_all = _reduced(jt * w[:, None] / scale, jz * w[:, None]).reshape(n * k, -1)
+    red = red_all[:, free]
     cov_all = np.zeros((len(names), len(names)))
     cov_all[np.ix_(free, free)] = np.linalg.inv(red.T @ red) / np.outer(scale[free], scale[free])
     dof = max(k * n - 3 * n - nf, 1)
-    final = dataclasses.replace(fused_identifiability(g, data, states=z, reference=reference, bore=b, rtol=rtol,
-                                                      max_sigma=max_sigma),
+    # the analysis at the solution (fused_identifiability's), reporting the parameters this fit held
+    final = dataclasses.replace(analyse(red_all, names, rtol=rtol, max_sigma=max_sigma),
                                 fixed=tuple(fix), free=tuple(nm for nm in names if nm not in fix))
     cov = cov_all[:21, :21]
     return Calibration(geometry=g, vector=geometry_vector(g), covariance=cov, sigma=np.sqrt(np.diag(cov)),

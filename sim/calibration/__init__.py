@@ -11,13 +11,13 @@ the simulator core (:mod:`sim`); the core never imports this package.
 """
 
 from .machines import KinematicMachine, Readings, SimMachine, TruthMachine, admissible, held_out_poses, pose_pool
-from .procedure import (PAPER_FIGURES, Evaluation, PaperResult, evaluate, full_calibration, noise_floor,
-                        paper_comparison, paper_procedure, predicted_rms)
+from .procedure import (IDENTIFICATIONS, PAPER_FIGURES, Evaluation, PaperResult, calibration_data, evaluate,
+                        full_calibration, identify, noise_floor, paper_comparison, paper_procedure, predicted_rms)
 from .study import MachineReport, StudyResult, calibrate_machine, payoff_study, study_task
 
 __all__ = [
     "KinematicMachine", "Readings", "SimMachine", "TruthMachine", "admissible", "held_out_poses", "pose_pool",
-    "PAPER_FIGURES", "Evaluation", "PaperResult", "evaluate", "full_calibration", "noise_floor", "paper_comparison",
-    "paper_procedure", "predicted_rms",
+    "IDENTIFICATIONS", "PAPER_FIGURES", "Evaluation", "PaperResult", "calibration_data", "evaluate", "identify",
+    "full_calibration", "noise_floor", "paper_comparison", "paper_procedure", "predicted_rms",
     "MachineReport", "StudyResult", "calibrate_machine", "payoff_study", "study_task",
 ]

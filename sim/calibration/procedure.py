@@ -19,15 +19,21 @@ import dataclasses
 
 import numpy as np
 
-from errors.calibration import (CalibrationData, calibrate, fit_line, fit_sphere, geometry_vector,
+from errors.calibration import (CalibrationData, calibrate, fit_line, fit_sphere, fused_calibrate, geometry_vector,
                                 predicted_tip_covariance, select_poses)
 from kinematics import Geometry, lengths_from_lasers, measure, trilateration_jacobians
 
 from ..exceptions import CalibrationInputError
 from .machines import Readings, TruthMachine, admissible, pose_pool
 
-__all__ = ["PaperResult", "paper_procedure", "full_calibration", "evaluate", "Evaluation", "noise_floor",
-           "predicted_rms", "PAPER_FIGURES", "paper_comparison"]
+__all__ = ["PaperResult", "paper_procedure", "full_calibration", "calibration_data", "identify", "IDENTIFICATIONS",
+           "evaluate", "Evaluation", "noise_floor", "predicted_rms", "PAPER_FIGURES", "paper_comparison"]
+
+#: the identifications of the full calibration: the encoder-mode residuals (encoders exact; the
+#: master CMM's tips and the lasers), the fused residuals with the master CMM's tips, and the
+#: fused residuals alone (self-calibration, no reference): errors.calibration.calibrate and
+#: fused_calibrate(reference=True / False)
+IDENTIFICATIONS = ("encoder", "fused", "self")
 
 #: The paper's own figures of its calibration (§5.4: the standard deviations of the differences
 #: between the master CMM's pivots and the fitted paths, x and y, legs a, b, c; §5.6: the
@@ -205,17 +211,12 @@ def _angles_with_sigma(lines):
 
 
 # ---- the full calibration and the evaluation ------------------------------------------------
-def full_calibration(machine: TruthMachine, *, poses: int = 40, pool: int = 400, prior: Geometry | None = None,
-                     rng: np.random.Generator | None = None, repeats: int = 1, bore_offsets: bool = True):
-    """All 21 parameters at once (errors.calibration) from ``poses`` master-CMM tips.
-
-    The poses are chosen from a random candidate pool of ``pool`` configurations by D-optimal
-    selection (:func:`errors.calibration.select_poses`); at each the sensors are read
-    ``repeats`` times (averaged) and the CMM measures the tip. Starts from (and fixes
-    unidentifiable parameters to) ``prior``, the nominal machine by default. ``bore_offsets``
-    also identifies the runner-bore offsets (Table 1's eb) as nuisance parameters.
-    Returns ``(Calibration, motors)``.
-    """
+def calibration_data(machine: TruthMachine, *, poses: int = 40, pool: int = 400, prior: Geometry | None = None,
+                     rng: np.random.Generator | None = None, repeats: int = 1):
+    """The full calibration's measurements: ``poses`` configurations chosen from a random pool of
+    ``pool`` by D-optimal selection (:func:`errors.calibration.select_poses`), the sensors read
+    ``repeats`` times (averaged; their sigmas divided by sqrt(repeats)) and the CMM's tip.
+    Returns ``(CalibrationData, motors)``."""
     if poses < 4 or pool < poses:
         raise CalibrationInputError(f"need 4 <= poses <= pool, got poses={poses}, pool={pool}")
     rng = np.random.default_rng(0) if rng is None else rng
@@ -226,8 +227,36 @@ def full_calibration(machine: TruthMachine, *, poses: int = 40, pool: int = 400,
     enc = np.mean([r.encoders for r in reads], axis=0)
     las = np.mean([r.lasers for r in reads], axis=0)
     tip = machine.cmm(reads[0].tip)
-    data = CalibrationData(enc, las, tip, machine.sigma_cmm, machine.sigma_laser / np.sqrt(len(reads)))
-    cal = calibrate(g0, data, bore_offsets=bore_offsets)
+    root = np.sqrt(len(reads))
+    return CalibrationData(enc, las, tip, machine.sigma_cmm, machine.sigma_laser / root,
+                           machine.sigma_encoder / root), z
+
+
+def identify(prior: Geometry, data: CalibrationData, identification: str = "encoder", *, bore_offsets: bool = True):
+    """The full calibration's identification from ``data`` (:data:`IDENTIFICATIONS`)."""
+    if identification not in IDENTIFICATIONS:
+        raise CalibrationInputError(f"identification must be one of {IDENTIFICATIONS}, got {identification!r}")
+    if identification == "encoder":
+        return calibrate(prior, data, bore_offsets=bore_offsets)
+    return fused_calibrate(prior, data, reference=identification == "fused", bore_offsets=bore_offsets)
+
+
+def full_calibration(machine: TruthMachine, *, poses: int = 40, pool: int = 400, prior: Geometry | None = None,
+                     rng: np.random.Generator | None = None, repeats: int = 1, bore_offsets: bool = True,
+                     identification: str = "encoder"):
+    """All 21 parameters at once (errors.calibration) from ``poses`` master-CMM tips.
+
+    The measurements of :func:`calibration_data`; starts from (and fixes unidentifiable
+    parameters to) ``prior``, the nominal machine by default. ``bore_offsets`` also identifies
+    the runner-bore offsets (Table 1's eb) as nuisance parameters; ``identification`` chooses
+    the equations (:func:`identify`: the encoder-mode residuals by default, or the fused
+    residuals with or without the reference). Returns ``(Calibration, motors)``.
+    """
+    if identification not in IDENTIFICATIONS:
+        raise CalibrationInputError(f"identification must be one of {IDENTIFICATIONS}, got {identification!r}")
+    g0 = machine.nominal if prior is None else prior
+    data, z = calibration_data(machine, poses=poses, pool=pool, prior=prior, rng=rng, repeats=repeats)
+    cal = identify(g0, data, identification, bore_offsets=bore_offsets)
     return dataclasses.replace(cal, geometry=cal.geometry.with_changes(
         name=f"{machine.nominal.name} (calibrated: full, {poses} poses)")), z
 

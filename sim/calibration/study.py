@@ -20,7 +20,8 @@ from errors.calibration import BORE_NAMES, GEOMETRY_PARAMETER_NAMES, calibrated_
 from kinematics import MODES, Geometry
 
 from .machines import KinematicMachine, held_out_poses
-from .procedure import evaluate, full_calibration, noise_floor, paper_procedure, predicted_rms
+from ..exceptions import CalibrationInputError
+from .procedure import IDENTIFICATIONS, calibration_data, evaluate, identify, noise_floor, paper_procedure, predicted_rms
 
 __all__ = ["MachineReport", "calibrate_machine", "StudyResult", "payoff_study", "study_task"]
 
@@ -51,6 +52,9 @@ class MachineReport:
     normalised: np.ndarray | None
     rms_after_full_by_mode_m: dict = None  # mode -> RMS held-out error of the noisy readings with the
     #                                        calibrated geometry and bore offsets (errors.calibration.CalibratedReadings)
+    identification: str = "encoder"  # the equations of ``full`` (sim.calibration.IDENTIFICATIONS)
+    calibrations: dict = None  # with a fused identification: every identification of the same data
+    #                            (encoder, fused, self) and its held-out errors, side by side
 
     def to_dict(self) -> dict:
         """The JSON of ``tetracmm calibrate`` (SI; parameters by name)."""
@@ -85,17 +89,80 @@ class MachineReport:
             "rms_after_full_noisy_m": noisy, "rms_noise_floor_m": floor,
             "noisy_over_noise_floor": noisy / floor if floor > 0 else None,
             "rms_after_full_by_mode_m": self.rms_after_full_by_mode_m,
+            "identification": self.identification,
+            "identified_with": full.residuals,
+            "calibrations": self.calibrations,
         }
+
+
+def _by_mode(cal, noisy, machine) -> dict | None:
+    """Every mode's RMS held-out error on the noisy readings with the calibrated geometry and
+    bore offsets (None without bore offsets)."""
+    if cal.bore is None:
+        return None
+    noise = np.r_[np.full(3, machine.sigma_encoder), np.full(3, machine.sigma_laser)]
+    cr = calibrated_readings(cal, noise=np.maximum(noise, 1e-9))
+    out = {}
+    for mode in MODES:
+        e = np.linalg.norm(cr.tip(noisy.encoders, noisy.lasers, mode) - noisy.tip, axis=-1)
+        out[mode] = float(np.sqrt(np.mean(e[np.isfinite(e)] ** 2))) if np.any(np.isfinite(e)) else None
+    return out
+
+
+def _rigid_rms(est, true) -> float:
+    """RMS of |est - true| (n, 3) after the best rigid motion of ``est`` onto ``true`` (Kabsch)."""
+    ok = np.all(np.isfinite(est), -1)
+    e, t = est[ok], true[ok]
+    em, tm = e.mean(0), t.mean(0)
+    u, _, vt = np.linalg.svd((e - em).T @ (t - tm))
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return float(np.sqrt(np.mean(np.sum(((e - em) @ r.T + tm - t) ** 2, -1))))
+
+
+def _summary(cal, quiet, noisy, machine, truth, nominal) -> dict:
+    """One identification's statement and held-out errors (JSON-ready, SI)."""
+    ident = cal.identifiability
+    free = cal.sigma > 0
+    err = None if truth is None else (cal.vector - truth) * parameter_scale(nominal)
+    return {"identified_with": cal.residuals, "rank": int(ident.rank), "parameters": len(ident.names),
+            "fixed": list(ident.fixed), "unidentifiable_combinations": ident.combinations,
+            "chi2_per_dof": cal.chi2_per_dof,
+            "parameter_error_rms_m": None if err is None else float(np.sqrt(np.mean(err[free] ** 2))),
+            "rms_after_full_m": evaluate(cal.geometry, quiet).rms,
+            "rms_after_full_noisy_m": evaluate(cal.geometry, noisy).rms,
+            "rms_after_full_by_mode_m": _by_mode(cal, noisy, machine),
+            # the fused mode's noisy held-out tips, best rigidly moved onto the truth: the error a
+            # calibration leaves up to the machine's placement (what a reference alone can fix)
+            "rms_after_full_fused_rigid_m": (None if cal.bore is None else _rigid_rms(
+                calibrated_readings(cal, noise=np.maximum(np.r_[np.full(3, machine.sigma_encoder),
+                                                                np.full(3, machine.sigma_laser)], 1e-9)).tip(
+                    noisy.encoders, noisy.lasers, "fused"), noisy.tip))}
 
 
 def calibrate_machine(machine, *, poses: int = 60, repeats: int = 10, held_out: int = 200,
                       rng: np.random.Generator | None = None, paper_kwargs=None,
-                      bore_offsets: bool = True) -> MachineReport:
-    """Paper procedure and full calibration of ``machine`` (a TruthMachine) and their pay-off."""
+                      bore_offsets: bool = True, identification: str = "encoder",
+                      compare: bool = True) -> MachineReport:
+    """Paper procedure and full calibration of ``machine`` (a TruthMachine) and their pay-off.
+
+    ``identification`` (:data:`~.procedure.IDENTIFICATIONS`) chooses the full calibration's
+    equations; with ``"fused"`` or ``"self"`` the same measurements are also identified the other
+    ways (``calibrations``: encoder, fused, self; ``compare=False``: not), so their held-out errors
+    compare on one machine.
+    """
+    if identification not in IDENTIFICATIONS:
+        raise CalibrationInputError(f"identification must be one of {IDENTIFICATIONS}, got {identification!r}")
     rng = np.random.default_rng(0) if rng is None else rng
     g0: Geometry = machine.nominal
     paper = paper_procedure(machine, rng=rng, **(paper_kwargs or {}))
-    full, motors = full_calibration(machine, poses=poses, repeats=repeats, rng=rng, bore_offsets=bore_offsets)
+    data, motors = calibration_data(machine, poses=poses, repeats=repeats, rng=rng)
+    name = f"{g0.name} (calibrated: full, {len(motors)} poses)"
+
+    def named(cal):
+        return dataclasses.replace(cal, geometry=cal.geometry.with_changes(name=name))
+
+    full = named(identify(g0, data, identification, bore_offsets=bore_offsets))
     ho = held_out_poses(g0, held_out, rng)
     quiet, noisy = machine.run(ho, noise=False), machine.run(ho, noise=True)
     before, after_paper, after_full = (evaluate(g, quiet) for g in (g0, paper.geometry, full.geometry))
@@ -103,23 +170,20 @@ def calibrate_machine(machine, *, poses: int = 60, repeats: int = 10, held_out: 
     truth = machine.truth_vector() if hasattr(machine, "truth_vector") else None
     with np.errstate(divide="ignore", invalid="ignore"):
         normalised = None if truth is None else np.where(full.sigma > 0, (full.vector - truth) / full.sigma, np.nan)
-    by_mode = None
-    if full.bore is not None:  # every mode with the calibrated geometry and bore offsets, on the noisy readings
-        noise = np.r_[np.full(3, machine.sigma_encoder), np.full(3, machine.sigma_laser)]
-        cr = calibrated_readings(full, noise=np.maximum(noise, 1e-9))
-        by_mode = {}
-        for mode in MODES:
-            e = np.linalg.norm(cr.tip(noisy.encoders, noisy.lasers, mode) - noisy.tip, axis=-1)
-            by_mode[mode] = float(np.sqrt(np.mean(e[np.isfinite(e)] ** 2))) if np.any(np.isfinite(e)) else None
+    calibrations = None
+    if identification != "encoder" and compare:
+        cals = {k: (full if k == identification else named(identify(g0, data, k, bore_offsets=bore_offsets)))
+                for k in IDENTIFICATIONS}
+        calibrations = {k: _summary(c, quiet, noisy, machine, truth, g0) for k, c in cals.items()}
     return MachineReport(
-        paper=paper, full=full, motors=motors, truth=truth, rms_after_full_by_mode_m=by_mode,
+        paper=paper, full=full, motors=motors, truth=truth, rms_after_full_by_mode_m=_by_mode(full, noisy, machine),
         rms_before_m=before.rms, max_before_m=before.max,
         rms_after_paper_m=after_paper.rms, max_after_paper_m=after_paper.max,
         rms_after_full_m=after_full.rms, max_after_full_m=after_full.max,
         predicted_full_m=predicted_rms(full.geometry, quiet, full.covariance),
         rms_after_full_noisy_m=evaluate(full.geometry, noisy).rms,
         rms_noise_floor_m=float(np.sqrt(np.mean(np.trace(floor_cov, axis1=-2, axis2=-1)))),
-        normalised=normalised)
+        normalised=normalised, identification=identification, calibrations=calibrations)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -189,13 +253,13 @@ class StudyResult:
 
 
 def study_task(seed, nominal: Geometry, values: str, poses: int, repeats: int, held_out: int, bore_offsets: bool,
-               make: Callable) -> tuple:
+               make: Callable, identification: str = "encoder") -> tuple:
     """One machine of :func:`payoff_study` (a task): its rows, chi-square, free parameters and
     normalised errors. The machine and all its noise come from ``default_rng(seed)``."""
     rng = np.random.default_rng(int(seed))
     machine = make(nominal, values, rng)
     rep = calibrate_machine(machine, poses=poses, repeats=repeats, held_out=held_out, rng=rng,
-                            bore_offsets=bore_offsets)
+                            bore_offsets=bore_offsets, identification=identification, compare=False)
     row = [rep.rms_before_m, rep.rms_after_paper_m, rep.rms_after_full_m, rep.max_after_full_m,
            rep.predicted_full_m, rep.rms_after_full_noisy_m, rep.rms_noise_floor_m]
     scale = parameter_scale(nominal)
@@ -209,14 +273,15 @@ def study_task(seed, nominal: Geometry, values: str, poses: int, repeats: int, h
 def payoff_study(nominal: Geometry, *, values: str = "actual", seeds=range(50), poses: int = 60,
                  repeats: int = 10, held_out: int = 100, bore_offsets: bool = True,
                  machine_factory: Callable | None = None, progress: Callable | None = None,
-                 executor=None) -> StudyResult:
+                 executor=None, identification: str = "encoder") -> StudyResult:
     """:func:`calibrate_machine` on one seeded machine per seed (``machine_factory(nominal, values, rng)``,
     :meth:`KinematicMachine.draw` by default); ``progress(done, total)`` is called per machine.
     ``executor`` (:func:`sim.executor`) runs the machines as tasks (:func:`study_task`; the
-    factory must then pickle, as the machines' ``draw`` class methods do); the numbers are the same."""
+    factory must then pickle, as the machines' ``draw`` class methods do); the numbers are the same.
+    ``identification`` the full calibrations' equations (:data:`~.procedure.IDENTIFICATIONS`)."""
     make = machine_factory or KinematicMachine.draw
     seeds = np.array(list(seeds))
-    args = (nominal, values, poses, repeats, held_out, bore_offsets, make)
+    args = (nominal, values, poses, repeats, held_out, bore_offsets, make, identification)
     if executor is None:
         parts = []
         for k, seed in enumerate(seeds):

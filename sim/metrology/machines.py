@@ -153,6 +153,7 @@ def write_record(path, calibration, machine, *, values: str, seed: int, kind: st
         "sigma": np.asarray(calibration.sigma).tolist(),
         "fixed": list(calibration.identifiability.fixed),
         "chi2_per_dof": calibration.chi2_per_dof, "poses": int(poses), "repeats": int(repeats),
+        "identified_with": getattr(calibration, "residuals", ""),
         "noise": {"sigma_laser_m": float(machine.sigma_laser), "sigma_encoder_m": float(machine.sigma_encoder),
                   "sigma_cmm_m": float(machine.sigma_cmm)},
         # the Table 1 column under the key "errors": the record format 1 (RECORD_FORMAT)
