@@ -70,15 +70,22 @@ def test_detection_power_on_the_twin_against_first_order(roc):
     assert set(d["covariance"]) == {"calibrated", "uncalibrated"}
 
 
-def test_alarm_on_a_machine_calibrated_on_the_twin(geometry):
-    """With the calibration's own covariance (not the geometry known exactly): on one machine calibrated on
-    the twin the fault-free chi^2 is chi^2(3) over its held-out poses, the false alarms at their rate, and a
-    100 um laser bias is seen at every pose at 1 % false alarms."""
+def test_alarm_on_machines_calibrated_on_the_twin(geometry):
+    """With the calibration's own covariance (not the geometry known exactly): on two machines, each calibrated
+    on the twin and weighted by its own calibration's covariance, the fault-free chi^2 is chi^2(3) over the
+    held-out poses (each machine's and pooled), the false alarms at their rate, and a 100 um laser bias is seen
+    at every pose at 1 % false alarms."""
     from sim.validation import calibrated_alarm
 
     cal = calibrated_alarm(geometry, seed=1, poses=200, faults=(("laser_bias", (100e-6,)), ("laser_dropout", (None,))),
-                           alphas=(0.01, 0.05))
-    assert stats.kstest(cal.chi2_fault_free, stats.chi2(3).cdf).pvalue > 1e-3
+                           alphas=(0.01, 0.05), machines=2)
+    assert cal.machines == 2 and cal.chi2_fault_free.shape == (400,) and cal.to_dict()["machines"] == 2
+    for part in (cal.chi2_fault_free, cal.chi2_fault_free[:200], cal.chi2_fault_free[200:]):
+        assert stats.kstest(part, stats.chi2(3).cdf).pvalue > 1e-3
+    for r in cal.rows:  # the pooled rates are the machines' mean
+        assert len(r["power_per_machine"]) == 2 and np.mean(r["power_per_machine"]) == pytest.approx(r["power"])
+        assert np.mean(r["false_alarm_rate_per_machine"]) == pytest.approx(r["false_alarm_rate"])
+    assert "each of the 2 machines its own calibration" in cal.covariance
     for r in cal.rows:
         lo, hi = r["false_alarm_interval"]
         assert lo <= r["alpha"] <= hi, r

@@ -185,8 +185,14 @@ class CalibratedAlarm:
     """The alarm on one machine calibrated on the twin, weighted by its calibration's covariance (SI).
 
     ``rows``: ``{fault, size_m, calibrated: "calibration", alpha, false_alarm_rate, power, ...}``
-    over ``poses`` held-out configurations of the one machine (its calibration's error is shared
-    by them: the rates are conditional on this calibration); ``chi2_fault_free`` (poses,).
+    over ``poses`` held-out configurations of each of ``machines`` machines (seeds ``seed`` ..
+    ``seed + machines - 1``), pooled. One machine's calibration error is shared by its poses, so its
+    rates are conditional on that calibration; over several machines, each with its own
+    calibration and covariance, the pooled rates average over calibrations too, and each row also
+    gives the per-machine rates (``false_alarm_rate_per_machine``, ``power_per_machine``); the
+    pooled intervals (Clopper-Pearson) count the poses as independent, which within one machine
+    they are not (they share its calibration): the per-machine rates show that spread.
+    ``chi2_fault_free`` (machines * poses,).
     """
 
     values: str
@@ -195,10 +201,11 @@ class CalibratedAlarm:
     covariance: str
     rows: list
     chi2_fault_free: np.ndarray
+    machines: int = 1
 
     def to_dict(self) -> dict:
-        return {"values": self.values, "seed": self.seed, "poses": self.poses, "covariance": self.covariance,
-                "confidence": _CONFIDENCE, "roc": self.rows}
+        return {"values": self.values, "seed": self.seed, "poses": self.poses, "machines": self.machines,
+                "covariance": self.covariance, "confidence": _CONFIDENCE, "roc": self.rows}
 
 
 #: the reading faults judged on a calibrated machine (applied to its readings; a laser bias is
@@ -209,19 +216,51 @@ CALIBRATED_FAULTS = (("laser_bias", (20e-6, 50e-6, 100e-6)), ("laser_dropout", (
 
 def calibrated_alarm(geometry: Geometry, *, values: str = "actual", seed: int = 0, poses: int = 400,
                      calibration_poses: int = 60, faults=CALIBRATED_FAULTS, alphas=DEFAULT_ALPHAS,
-                     leg: str = "a") -> CalibratedAlarm:
-    """The alarm of a machine after its full calibration on the twin (:func:`sim.calibration.calibrate_machine`,
-    with the bore offsets): the fused estimate with the calibrated geometry and bore offsets, weighted by
-    ``C = G_theta Sigma G_theta^T + R`` (:class:`errors.calibration.CalibratedReadings`: the calibration's
-    covariance Sigma and the sensors' noise R), on ``poses`` held-out configurations with the sensors'
-    noise, fault-free and with each reading fault on ``leg``."""
+                     leg: str = "a", machines: int = 1) -> CalibratedAlarm:
+    """The alarm of machines after their full calibration on the twin (:func:`sim.calibration.calibrate_machine`,
+    with the bore offsets): the fused estimate with each machine's calibrated geometry and bore offsets,
+    weighted by its ``C = G_theta Sigma G_theta^T + R`` (:class:`errors.calibration.CalibratedReadings`: its
+    calibration's covariance Sigma and the sensors' noise R), on ``poses`` held-out configurations per
+    machine with the sensors' noise, fault-free and with each reading fault on ``leg``. ``machines``
+    K >= 1: seeds ``seed`` .. ``seed + K - 1`` (machine ``seed`` is the one machine of K = 1), pooled."""
+    if poses < 10:
+        raise SimInputError(f"poses must be >= 10, got {poses}")
+    if int(machines) != machines or machines < 1:
+        raise SimInputError(f"machines must be an integer >= 1, got {machines!r}")
+    runs = [_calibrated_machine(geometry, values, seed + k, poses, calibration_poses, faults, leg)
+            for k in range(int(machines))]
+    free = np.concatenate([r[0] for r in runs])
+    total = len(free)
+    rows = []
+    for j, (kind, size) in enumerate((kind, size) for kind, sizes in faults for size in sizes):
+        for alpha in alphas:
+            n_free = [int(np.sum(r[0] > stats.chi2.ppf(1 - alpha, 3))) for r in runs]
+            hits = [int(np.sum(r[1][j][0] > stats.chi2.ppf(1 - alpha, r[1][j][1]))) for r in runs]
+            row = {"fault": kind, "size_m": size, "calibrated": "calibration", "alpha": float(alpha),
+                   "dof": int(max(np.max(r[1][j][1]) for r in runs)),
+                   "false_alarm_rate": sum(n_free) / total, "power": sum(hits) / total,
+                   "false_alarm_interval": list(clopper_pearson(sum(n_free), total)),
+                   "power_interval": list(clopper_pearson(sum(hits), total))}
+            if machines > 1:
+                row["false_alarm_rate_per_machine"] = [v / poses for v in n_free]
+                row["power_per_machine"] = [v / poses for v in hits]
+            rows.append(row)
+    text = ("the calibrated machine's readings' covariance: its calibration's covariance (21 parameters and the "
+            "bore offsets) through the readings, plus the sensors' noise")
+    if machines > 1:
+        text += f" (each of the {machines} machines its own calibration and covariance)"
+    return CalibratedAlarm(values=values, seed=seed, poses=poses, covariance=text, rows=rows, chi2_fault_free=free,
+                           machines=int(machines))
+
+
+def _calibrated_machine(geometry, values, seed, poses, calibration_poses, faults, leg):
+    """One machine of :func:`calibrated_alarm`: its fault-free chi^2 (poses,) and per fault and size
+    (in ``faults`` order) the faulty readings' (chi^2 (poses,), dof (poses,))."""
     from errors.calibration import calibrated_readings
 
     from ..calibration import SimMachine, calibrate_machine, held_out_poses
     from ..faults import apply_to_readings
 
-    if poses < 10:
-        raise SimInputError(f"poses must be >= 10, got {poses}")
     rng = np.random.default_rng(seed)
     machine = SimMachine.draw(geometry, values, rng)
     rep = calibrate_machine(machine, poses=calibration_poses, repeats=10, held_out=20, rng=rng)
@@ -229,7 +268,7 @@ def calibrated_alarm(geometry: Geometry, *, values: str = "actual", seed: int = 
                                                               np.full(3, machine.sigma_laser)], 1e-9))
     r = machine.run(held_out_poses(geometry, poses, rng), noise=True)
     free = cr.estimate(r.encoders, r.lasers).chi2
-    rows = []
+    out = []
     for kind, sizes in faults:
         for size in sizes:
             enc, las = r.encoders.copy(), r.lasers.copy()
@@ -239,13 +278,5 @@ def calibrated_alarm(geometry: Geometry, *, values: str = "actual", seed: int = 
             else:
                 enc, las = apply_to_readings(f, enc, las)
             est = cr.estimate(enc, las)
-            for alpha in alphas:
-                n_free = int(np.sum(free > stats.chi2.ppf(1 - alpha, 3)))
-                hit = int(np.sum(est.chi2 > stats.chi2.ppf(1 - alpha, est.dof)))
-                rows.append({"fault": kind, "size_m": size, "calibrated": "calibration", "alpha": float(alpha),
-                             "dof": int(np.max(est.dof)), "false_alarm_rate": n_free / poses, "power": hit / poses,
-                             "false_alarm_interval": list(clopper_pearson(n_free, poses)),
-                             "power_interval": list(clopper_pearson(hit, poses))})
-    text = ("the calibrated machine's readings' covariance: its calibration's covariance (21 parameters and the "
-            "bore offsets) through the readings, plus the sensors' noise")
-    return CalibratedAlarm(values=values, seed=seed, poses=poses, covariance=text, rows=rows, chi2_fault_free=free)
+            out.append((est.chi2, est.dof))
+    return free, out
