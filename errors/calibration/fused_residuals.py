@@ -27,12 +27,14 @@ tip's covariance (a GLS residual and its estimate are uncorrelated): 6 equations
 
 Which equations, and why. ``reference=True`` (the default, ``tetracmm calibrate --mode fused``)
 keeps the master CMM's tips: the readings alone cannot fix the machine's place (the fused
-residuals do not change when the whole machine moves rigidly: translations, the rotation about
-the vertical) nor, well, its scale, and the measuring modes report tips in the CMM's frame, so
-a calibration for measuring needs the reference; the fused residuals replace the encoder mode's
-exact-encoder laser equations. ``reference=False`` is the self-calibration from the redundancy
-alone: :func:`fused_identifiability` says what it identifies (rank, the parameters it must hold,
-the combinations it cannot see); those are held at the prior, never fitted.
+residuals do not change when the whole machine moves rigidly: its translations and the rotation
+about the vertical; its tilts only to second order) nor, with bore offsets, three combinations of
+the offsets across the legs with the dead distances, and the measuring modes report tips in the
+CMM's frame, so a calibration for measuring needs the reference; the fused residuals replace the
+encoder mode's exact-encoder laser equations. ``reference=False`` is the self-calibration from
+the redundancy alone: :func:`fused_identifiability` says what it identifies (rank, the parameters
+it must hold, the combinations it cannot see); those are held at the prior, never fitted
+(measured on the twin: rank 18 of 27, README).
 
 Jacobian (tested against central differences): d/d theta the identification Jacobian at the
 states z_k (:func:`~.jacobians.identification_jacobian`, analytic; encoder rows zero); d/dz_k
