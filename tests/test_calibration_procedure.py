@@ -163,3 +163,19 @@ def test_calibrated_readings_reject_bad_input():
                      ("noise", np.full(6, np.nan))):
         with pytest.raises(InputError):
             CalibratedReadings(**{**ok, key: bad})
+
+
+def test_the_full_calibration_takes_its_identification():
+    """sim.calibration: the identification chooses the equations (the self-calibration holds what the
+    readings cannot see), compare=False skips the side-by-side identifications, a bad name is refused."""
+    from errors.calibration import FUSED_RESIDUALS
+    from sim.calibration import calibrate_machine
+
+    cal, _ = full_calibration(_machine(5), poses=16, pool=80, identification="self")
+    assert cal.residuals == FUSED_RESIDUALS[False] and cal.identifiability.rank < len(cal.identifiability.names)
+    assert cal.states.shape == (16, 3)
+    rep = calibrate_machine(_machine(6), poses=16, repeats=1, held_out=20, identification="fused", compare=False)
+    assert rep.full.residuals == FUSED_RESIDUALS[True] and rep.calibrations is None
+    assert rep.to_dict()["identified_with"] == FUSED_RESIDUALS[True]
+    with pytest.raises(CalibrationInputError, match="identification"):
+        full_calibration(_machine(5), identification="best")
