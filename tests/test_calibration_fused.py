@@ -181,3 +181,18 @@ def test_the_twin_without_noise_is_recovered_from_its_fused_residuals():
     assert cal.identifiability.fixed == ()
     assert np.max(np.abs(cal.vector - truth) * SCALE) <= 1e-9
     assert np.max(np.abs(cal.bore - reference.bore)) <= 1e-9
+
+
+def test_with_exact_encoders_the_fused_identification_is_the_encoder_mode_one():
+    """sigma_encoder = 0: each state is its encoders, and the fused residuals with the reference are the
+    encoder-mode identification's equations: the same parameters, sigmas and chi^2 (noisy lasers and CMM)."""
+    truth, z = _truth(23), _poses(24)
+    tip, las = predict(truth, z)
+    rng = np.random.default_rng(25)
+    data = CalibrationData(z, las + rng.normal(0, SIG_LASER, las.shape), tip + rng.normal(0, SIG_CMM, tip.shape),
+                           SIG_CMM, SIG_LASER, 0.0)
+    fused, encoder = fused_calibrate(NOMINAL, data), calibrate(NOMINAL, data)
+    assert np.max(np.abs(fused.vector - encoder.vector) * SCALE) < 1e-10 and np.max(np.abs(fused.states - z)) < 1e-12
+    assert np.max(np.abs(fused.sigma / encoder.sigma - 1)) < 1e-6
+    assert fused.chi2_per_dof == pytest.approx(encoder.chi2_per_dof, rel=1e-6)
+    assert np.max(np.abs(fused.vector - geometry_vector(truth)) * SCALE) > 1e-8  # the noise is there
