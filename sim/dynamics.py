@@ -30,7 +30,7 @@ from .machine import VirtualMachine
 from .trajectories import Trajectory
 
 __all__ = ["DynamicRun", "run_trajectory", "servo_commands", "static_load", "path_load", "LOAD_KNOTS", "WARNING_NAMES",
-           "TwinModes", "linear_modes", "settle_time", "reversal", "REVERSAL_RAMP"]
+           "TwinModes", "linear_modes", "FrameSprings", "settle_time", "reversal", "REVERSAL_RAMP"]
 
 
 def _warning_names():
@@ -121,10 +121,88 @@ def _settings_dict(model) -> dict:
     }
 
 
+class FrameSprings:
+    """The elastic frame's hinge springs following the runners during a dynamic run.
+
+    MuJoCo's joint springs have a constant stiffness; the legs' hinges must follow the free
+    length ``L = l_home + q_slide - h`` as the legs slide through their runners (:mod:`sim.elastic`).
+    :meth:`update` writes, from the state in ``data``, each hinge's ``jnt_stiffness = 3 EI / L``,
+    its spring reference ``c(L) g . b`` (the quasi-static solve's, :mod:`sim.equilibrium`), its
+    damping ``beta 3 EI / L`` (stiffness-proportional structural damping, ``beta = 2 zeta / w1``:
+    the machine file's ratio ``zeta`` on the closed-form frame's first mode at home,
+    :func:`errors.tripod_modes`; a mode at ``w`` gets ``zeta w / w1``), and on each runner slide
+    the spring energy's force ``-dU/dL = 1.5 EI / L^2 sum (theta - theta_ref)^2`` (the energy
+    ``1/2 k(L) (theta - theta_ref)^2`` is then the springs' potential: free motion conserves it),
+    into ``qfrc_applied``. It is called before every step (and every evaluation of the
+    linearisation): the realisation in the step loop (not MuJoCo's passive callback, global to
+    the process, nor a rollout, which cannot change the model between steps) keeps the run's
+    steps explicit and testable. ``L`` is the step's own; the reference's leg orientation is the
+    last kinematics' (the step before: its change in one step, ~ omega dt ~ 1e-7 rad, is far
+    below the reference's ~3e-6 rad).
+    """
+
+    def __init__(self, vm: VirtualMachine):
+        from errors import tripod_modes
+        from kinematics import home_pose
+
+        lay = vm._layout
+        el = lay.elastic
+        m = vm.model
+        self.el = el
+        legs = el.legs
+        self.ei, self.h, self.mu = legs.bending_stiffness, legs.hub_radius, legs.mass_per_length
+        self.a, self.b = legs.beam_part
+        self.l_home = np.asarray(lay.l_home, float)
+        self.slide_q = np.asarray(lay.slide_q)
+        self.slide_v = np.array([m.jnt_dofadr[m.joint(f"slide_{leg}").id] for leg in "abc"])
+        self.hinge_q = np.asarray(el.hinge_q)  # (3, 2)
+        self.hinge_v = el.hinge_f + lay.free.start  # (3, 2) DOF addresses
+        import mujoco
+
+        self.hinge_j = np.array([[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"bend_{leg}_{ax}")
+                                  for ax in ("x", "y")] for leg in "abc"])
+        self.leg_body = np.asarray(el.leg_body)
+        zeta = 0.0 if vm.settings is None else float(vm.settings.structural_damping)
+        w1 = 2.0 * np.pi * float(tripod_modes(legs.frame, home_pose(vm.geometry)).frequencies[0])
+        self.beta = 2.0 * zeta / w1
+
+    def update(self, m, d) -> None:
+        """Write the springs of the state in ``d`` into ``m`` (and the slides' force into ``d``)."""
+        from .equilibrium import _reference_numerator
+
+        q = d.qpos
+        L = self.l_home + q[self.slide_q] - self.h
+        k = 3.0 * self.ei / L
+        coef = np.array([self.mu * _reference_numerator(float(x), self.a, self.b) for x in L]) / (6.0 * self.ei * L)
+        g = m.opt.gravity
+        r = d.xmat[self.leg_body]  # (3, 9) row-major
+        gx = g[0] * r[:, 0] + g[1] * r[:, 3] + g[2] * r[:, 6]  # g . R e_x
+        gy = g[0] * r[:, 1] + g[1] * r[:, 4] + g[2] * r[:, 7]  # g . R e_y
+        ref = np.stack([-coef * gy, coef * gx], axis=1)  # b_x = -R e_y, b_y = R e_x
+        m.jnt_stiffness[self.hinge_j] = k[:, None]
+        m.qpos_spring[self.hinge_q] = ref
+        m.dof_damping[self.hinge_v] = self.beta * k[:, None]
+        dev = q[self.hinge_q] - ref
+        d.qfrc_applied[self.slide_v] = 1.5 * self.ei / (L * L) * np.sum(dev * dev, axis=1)
+
+
+def _springs(vm):
+    """The :class:`FrameSprings` of an elastic machine (None: the rigid frame), set to its state."""
+    import mujoco
+
+    if vm._layout.elastic is None:
+        return None
+    springs = FrameSprings(vm)
+    mujoco.mj_kinematics(vm.model, vm.data)
+    springs.update(vm.model, vm.data)
+    return springs
+
+
 def static_load(vm: VirtualMachine) -> np.ndarray:
     """The force (3,) N each motor slide must apply to hold ``vm``'s current state at rest:
     gravity (and the passive forces) on the free DOFs balanced by the loops' constraint forces
-    ``J_free^T f = bias - passive``, the rest carried by the motors (and their backlash DOFs):
+    ``J_free^T f = bias - passive`` (least squares: on the elastic frame, whose springs are set to
+    the state first, the free DOFs outnumber the loops' rows), the rest carried by the motors (and their backlash DOFs):
     ``tau = (bias - passive - J^T f)`` on the held DOFs. The state must be on the loops (a
     quasi-static projection)."""
     import mujoco
@@ -132,6 +210,7 @@ def static_load(vm: VirtualMachine) -> np.ndarray:
     m, d = vm.model, vm.data
     saved = d.qvel.copy()
     d.qvel[:] = 0.0
+    _springs(vm)
     mujoco.mj_forward(m, d)
     lay = vm._layout
     jac = np.zeros((d.nefc, m.nv))
@@ -141,7 +220,8 @@ def static_load(vm: VirtualMachine) -> np.ndarray:
         jac = d.efc_J.reshape(d.nefc, m.nv).copy()
     j = jac[:9]
     load = d.qfrc_bias - d.qfrc_passive
-    f = np.linalg.solve(j[:, lay.free].T, load[lay.free])
+    # the elastic frame: more free DOFs than loop rows, the balance consistent at its equilibrium
+    f = np.linalg.lstsq(j[:, lay.free].T, load[lay.free], rcond=None)[0]
     held = load - j.T @ f
     tau = np.array([held[m.joint(f"motor_{l}").dofadr[0]] for l in "abc"])
     for i, (_, v, _) in vm._backlash.items():
@@ -223,7 +303,8 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     model with sensors for every body's pose and both ends of every loop, :attr:`VirtualMachine.recorder`),
     which records the state and the sensors of every step. With RK4 (whose ``mj_step`` leaves
     its last stage in the data) or ``loop=True`` the steps run from Python, one ``mj_step``
-    at a time. A MuJoCo warning during a rollout is located by running the steps from Python
+    at a time; so do the elastic frame's (:class:`FrameSprings`: its hinges' springs follow the
+    runners, written before every step). A MuJoCo warning during a rollout is located by running the steps from Python
     again (they are deterministic): the run stops at it either way.
 
     Parameters
@@ -252,11 +333,12 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     d.qvel[:] = 0.0
     d.qacc_warmstart[:] = 0.0
     d.time = 0.0
+    springs = _springs(vm)
     rk4 = m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     t0 = time.perf_counter()
-    rec = None if (rk4 or loop) else _rollout(vm, ctrl, progress)
+    rec = None if (rk4 or loop or springs is not None) else _rollout(vm, ctrl, progress)
     if rec is None:
-        rec = _python_steps(vm, ctrl, rk4, check_every, progress)
+        rec = _python_steps(vm, ctrl, rk4, check_every, progress, springs)
     enc, las, tip, res, bpos, bquat = rec
     wall = time.perf_counter() - t0
     if progress is not None:
@@ -314,8 +396,9 @@ def _rollout(vm, ctrl, progress):
     return enc, las, tip, res, bpos, bquat
 
 
-def _python_steps(vm, ctrl, rk4, check_every, progress):
-    """The steps from Python, reading the data after each ``mj_step`` (before it with RK4)."""
+def _python_steps(vm, ctrl, rk4, check_every, progress, springs=None):
+    """The steps from Python, reading the data after each ``mj_step`` (before it with RK4);
+    ``springs`` (:class:`FrameSprings`) written before each step."""
     import mujoco
 
     m, d = vm.model, vm.data
@@ -332,7 +415,11 @@ def _python_steps(vm, ctrl, rk4, check_every, progress):
         d.ctrl[:] = ctrl[k]
         if rk4:  # RK4 leaves its last stage in data: evaluate step k first
             mujoco.mj_forward(m, d)
-        else:  # mj_step evaluates step k, then integrates: read after it
+            if springs is not None:
+                springs.update(m, d)
+        else:
+            if springs is not None:
+                springs.update(m, d)  # mj_step evaluates step k, then integrates: read after it
             mujoco.mj_step(m, d)
         s = d.sensordata
         enc[k], las[k], tip[k] = s[sd], s[sl], s[st:st + 3]

@@ -146,7 +146,8 @@ def apply_settings(model, settings: ModelSettings) -> None:
         raise SimInputError(f"integrator must be one of {sorted(INTEGRATORS)}, got {settings.integrator!r}")
     if not settings.timestep > 0:
         raise SimInputError(f"timestep must be > 0, got {settings.timestep}")
-    for name in ("runner_frictionloss", "runner_damping", "servo_mass", "frame_frictionloss", "frame_damping"):
+    for name in ("runner_frictionloss", "runner_damping", "servo_mass", "frame_frictionloss", "frame_damping",
+                 "structural_damping"):
         v = getattr(settings, name)
         if not (np.isfinite(v) and v >= 0):
             raise SimInputError(f"{name} must be >= 0, got {v}")

@@ -113,6 +113,10 @@ class ModelSettings:
         joint's is a disc) and go to the rails; 0 by default.
     servo_mass : kg
         The mass each motor's loop is tuned on (:meth:`from_geometry`); 0: not a tuned servo.
+    structural_damping :
+        The elastic frame's structural damping ratio in dynamic runs (``[frame.damping]``;
+        :class:`sim.dynamics.FrameSprings`: the hinges' damping ``beta k``, stiffness-proportional,
+        ``beta = 2 zeta / w1`` with ``w1`` the closed-form frame's first frequency at home); 0 by default.
     feedforward : bool
         The command carries the plan's velocity and acceleration (times ``servo_mass``) and the
         static load at the start (:func:`sim.dynamics.servo_commands`); the position
@@ -135,6 +139,7 @@ class ModelSettings:
     feedforward: bool = False
     frame_frictionloss: float = 0.0
     frame_damping: float = 0.0
+    structural_damping: float = 0.0
 
     def moving_mass(self, geometry: Geometry) -> float:
         """The mass on each motor slide in a vertical motion of the frame (kg): this armature and
@@ -147,8 +152,8 @@ class ModelSettings:
         """The dynamic twin's settings from the machine file's ``[dynamics]``
         (:class:`kinematics.Dynamics`): integrator and timestep, the loops' solref/solimp, the
         servo tuned to its bandwidth and damping on :meth:`moving_mass`, the armature, the
-        runners' and the spherical joints' friction (``friction=False``: none) and the
-        feedforward; ``overrides`` replace fields afterwards (e.g. ``timestep``)."""
+        runners' and the spherical joints' friction (``friction=False``: none), the frame's
+        structural damping (``[frame.damping]``) and the feedforward; ``overrides`` replace fields afterwards (e.g. ``timestep``)."""
         from .exceptions import SimInputError
 
         dyn = geometry.dynamics
@@ -163,7 +168,8 @@ class ModelSettings:
                    frame_frictionloss=3.0 * f.joint_coulomb if friction else 0.0,
                    frame_damping=3.0 * f.joint_viscous if friction else 0.0,
                    friction_solimp=(i.loop_impedance, i.loop_impedance, 0.001, 0.5, 2.0),
-                   feedforward=dyn.servo.feedforward)
+                   feedforward=dyn.servo.feedforward,
+                   structural_damping=geometry.physics.structural_damping_ratio)
         mass = base.moving_mass(geometry)
         kp, kv = dyn.servo.gains(mass)
         return dataclasses.replace(base, **{"motor_kp": kp, "motor_kv": kv, "servo_mass": mass, **overrides})
