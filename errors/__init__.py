@@ -54,7 +54,8 @@ from .comparison import SIGMA_AGREEMENT, Comparison, compare
 from .compensation import COMPENSATED_MODES, compensated_measure, elastic_angle_jacobian
 from .elastic import ELASTIC_MODES, elastic_angle_map
 from .compliance import FrameModel, TripodResponse, gravity_sag, relative_difference, respond, tip_compliance
-from .frame_modes import LEG_MASS_MODELS, TripodModes, tripod_mass, tripod_modes, tripod_stiffness
+from .frame_modes import (LEG_MASS_MODELS, CoupledModes, TripodModes, coupled_modes, tripod_mass, tripod_modes,
+                          tripod_stiffness)
 from .dynamic_error import (DynamicErrorModel, RigidMotion, angular_jacobian, dynamic_error_model, estimate_error,
                             friction_reversal, length_jacobian, rigid_motion, runner_friction_force,
                             servo_friction_reversal)
@@ -81,7 +82,7 @@ __all__ = [
     "SIGMA_AGREEMENT", "Comparison", "compare",
     "COMPENSATED_MODES", "compensated_measure", "elastic_angle_jacobian",
     "FrameModel", "TripodResponse", "gravity_sag", "relative_difference", "respond", "tip_compliance",
-    "LEG_MASS_MODELS", "TripodModes", "tripod_mass", "tripod_modes", "tripod_stiffness",
+    "LEG_MASS_MODELS", "CoupledModes", "TripodModes", "coupled_modes", "tripod_mass", "tripod_modes", "tripod_stiffness",
     "DynamicErrorModel", "RigidMotion", "angular_jacobian", "dynamic_error_model", "estimate_error", "friction_reversal", "length_jacobian",
     "rigid_motion", "runner_friction_force", "servo_friction_reversal",
 ]

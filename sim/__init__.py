@@ -27,7 +27,8 @@ check of the analytic model against the physics) and :mod:`sim.calibration` (the
 procedure on the twin). Importing sim loads mujoco (rerun only when a recording is written).
 """
 
-from .dynamics import (REVERSAL_RAMP, DynamicRun, TwinModes, linear_modes, path_load, reversal, run_trajectory,
+from .dynamics import (REVERSAL_RAMP, DynamicError, DynamicRun, FrameSprings, TwinModes, dynamic_error, linear_modes,
+                       path_load, reversal, run_trajectory,
                        servo_commands, settle_time, static_load)
 from .exceptions import (CalibrationInputError, ProjectionFailed, SimError, SimInputError, SimulationWarning,
                          UnknownElement)
@@ -42,12 +43,13 @@ from .perturb import ALL_SOURCES, DEFAULT_RANDOM_SHARE, PARAMETERS, SOURCES, Inj
 from .rrd import log_elastic, log_run, open_recording, write_rrd
 from .seeding import independent_seeds
 from .statics import ComplianceSurvey, Equilibria, compliance_survey, equilibria, leg_shapes, twin_compliance
-from .trajectories import TRAJECTORIES, Trajectory
+from .trajectories import SCANS, TRAJECTORIES, Trajectory
+from .trajectories import scan as scan_trajectory
 from .trajectories import move as move_trajectory
 from .trajectories import build as build_trajectory
 
 __all__ = [
-    "DynamicRun", "TwinModes", "linear_modes", "path_load", "reversal", "REVERSAL_RAMP", "run_trajectory", "servo_commands",
+    "DynamicError", "DynamicRun", "FrameSprings", "TwinModes", "dynamic_error", "linear_modes", "path_load", "reversal", "REVERSAL_RAMP", "run_trajectory", "servo_commands",
     "settle_time", "static_load",
     "CalibrationInputError", "ProjectionFailed", "SimError", "SimInputError", "SimulationWarning", "UnknownElement",
     "Executor", "SchedulerUnreachable", "chunks", "default_workers", "executor", "task_seeds",
@@ -61,5 +63,5 @@ __all__ = [
     "log_elastic", "log_run", "open_recording", "write_rrd",
     "independent_seeds",
     "ComplianceSurvey", "Equilibria", "compliance_survey", "equilibria", "leg_shapes", "twin_compliance",
-    "TRAJECTORIES", "Trajectory", "build_trajectory", "move_trajectory",
+    "SCANS", "TRAJECTORIES", "Trajectory", "scan_trajectory", "build_trajectory", "move_trajectory",
 ]

@@ -30,7 +30,7 @@ from .machine import VirtualMachine
 from .trajectories import Trajectory
 
 __all__ = ["DynamicRun", "run_trajectory", "servo_commands", "static_load", "path_load", "LOAD_KNOTS", "WARNING_NAMES",
-           "TwinModes", "linear_modes", "FrameSprings", "settle_time", "reversal", "REVERSAL_RAMP"]
+           "TwinModes", "linear_modes", "FrameSprings", "DynamicError", "dynamic_error", "settle_time", "reversal", "REVERSAL_RAMP"]
 
 
 def _warning_names():
@@ -485,12 +485,16 @@ def linear_modes(vm: VirtualMachine, motors, *, eps: float = 1e-7) -> TwinModes:
     # the machine sliding freely (viscous friction kept); the model's friction is restored after
     friction = m.dof_frictionloss.copy()
     m.dof_frictionloss[:] = 0.0
+    springs = _springs(vm)  # the elastic frame: the hinges' springs follow the state (FrameSprings)
 
     def acc(dq, dv):
         q = q0.copy()
         mujoco.mj_integratePos(m, q, dq, 1.0)
         d.qpos[:] = q
         d.qvel[:] = dv
+        if springs is not None:
+            mujoco.mj_kinematics(m, d)
+            springs.update(m, d)
         mujoco.mj_forward(m, d)
         return d.qacc.copy()
 
@@ -596,3 +600,56 @@ def reversal(vm: VirtualMachine, point, direction, distance: float, *, speed: fl
         stop.append(run.tip_true[len(tr.times) - int(round(dwell / dt)) - 1])
         rest.append(run.tip_true[-1])
     return stop[0] - stop[1], rest[0] - rest[1]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DynamicError:
+    """A run's tip error at samples of it, and its dynamic part (SI; one row per sample).
+
+    index : (k,) int            the run's samples
+    times : (k,) s
+    error : (k, 3) m            the machine's estimate (``mode``, the nominal geometry) minus the true tip
+    quasi_static_error : (k, 3) m   the same at rest at the same motor positions (the encoders' readings)
+    dynamic : (k, 3) m          ``error - quasi_static_error``: what the motion adds to the error
+    deflection : (k, 3) m       the true tip minus the quasi-static true tip: the frame's dynamic
+                                deflection (``dynamic + deflection`` is the estimate's own change)
+    mode : str
+    """
+
+    index: np.ndarray
+    times: np.ndarray
+    error: np.ndarray
+    quasi_static_error: np.ndarray
+    dynamic: np.ndarray
+    deflection: np.ndarray
+    mode: str
+
+    def summary(self) -> dict:
+        n = np.linalg.norm(self.dynamic, axis=-1)
+        e = np.linalg.norm(self.error, axis=-1)
+        return {"max_dynamic_error_m": float(n.max()), "rms_dynamic_error_m": float(np.sqrt(np.mean(n * n))),
+                "max_tip_error_m": float(e.max()), "rms_tip_error_m": float(np.sqrt(np.mean(e * e))),
+                "max_deflection_m": float(np.linalg.norm(self.deflection, axis=-1).max())}
+
+
+def dynamic_error(vm: VirtualMachine, run: DynamicRun, *, mode: str = "encoder", index=None,
+                  samples: int = 200, covariance=None) -> DynamicError:
+    """The tip error of ``run``'s estimate (``mode``, ``vm.geometry`` nominal) against the truth
+    and its dynamic part: the error minus that of the quasi-static machine (``vm.measure``, no
+    random parts) at the motor positions the encoders read at the same samples. The samples:
+    ``index`` (ints into the run), default ``samples`` evenly over the run. Moves ``vm``."""
+    g = vm.geometry
+    idx = (np.unique(np.linspace(0, run.steps - 1, min(int(samples), run.steps)).astype(int)) if index is None
+           else np.asarray(index, int))
+    if idx.ndim != 1 or idx.size == 0 or idx.min() < 0 or idx.max() >= run.steps:
+        raise SimInputError(f"index must be sample numbers in 0 .. {run.steps - 1}")
+    moving = measure(g, run.encoders[idx], lengths_from_lasers(g, run.lasers[idx]), mode=mode,
+                     covariance=covariance, strict=False).tip
+    vm.reset()
+    qs = vm.measure(run.encoders[idx], random=False, approach=1)
+    still = qs.estimate(g, mode).tip if covariance is None else measure(
+        g, qs.encoders, lengths_from_lasers(g, qs.lasers), mode=mode, covariance=covariance).tip
+    err = moving - run.tip_true[idx]
+    qerr = still - qs.tip_true
+    return DynamicError(index=idx, times=run.times[idx], error=err, quasi_static_error=qerr, dynamic=err - qerr,
+                        deflection=run.tip_true[idx] - qs.tip_true, mode=mode)

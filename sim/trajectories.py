@@ -21,7 +21,8 @@ from kinematics import Geometry, RequestTooLarge, check_memory, home_pose, inver
 
 from .exceptions import SimInputError
 
-__all__ = ["Trajectory", "TRAJECTORIES", "line", "move", "circle", "raster", "points30", "build", "cruise_speed"]
+__all__ = ["Trajectory", "TRAJECTORIES", "SCANS", "line", "move", "circle", "raster", "points30", "build", "cruise_speed",
+           "scan"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -99,13 +100,15 @@ def _segment_points(seg, s):
         a, b = seg[1], seg[2]
         u = s / max(np.linalg.norm(b - a), 1e-300)
         return a + u[:, None] * (b - a)
-    _, center, radius, a0 = seg
+    _, center, radius, a0 = seg[:4]
     ang = a0 + s / radius
     return center + radius * np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], -1)
 
 
 def _seg_length(seg):
-    return float(np.linalg.norm(seg[2] - seg[1])) if seg[0] == "line" else 2 * math.pi * seg[2]
+    if seg[0] == "line":
+        return float(np.linalg.norm(seg[2] - seg[1]))
+    return float(seg[4]) if len(seg) > 4 else 2 * math.pi * seg[2]  # an arc of that length, or a full circle
 
 
 def _plan(g, name, segments, speed, dt, ramp, settle, dwell, start, samples_per_segment):
@@ -218,6 +221,34 @@ def points30(geometry: Geometry, speed: float = 0.01, dt: float = 0.001, *, ramp
     if len(segs) != len(pts):
         raise SimInputError("two consecutive measuring points coincide")
     return _plan(geometry, "points30", segs, speed, dt, ramp, settle, dwell, home, 0)
+
+
+SCANS = ("line", "circle")
+
+
+def scan(geometry: Geometry, kind: str, speed: float, dt: float, *, duration: float = 0.2, accel: float = 0.5,
+         radius: float = 0.01, center=None, settle: float = 0.05, dwell: float = 0.05,
+         min_ramp: float = 0.01) -> Trajectory:
+    """A short scan at ``speed`` m/s for the dynamic-error study, rest to rest from a hold of
+    ``settle`` s: ``"line"`` along x centred on ``center`` (default home), ``"circle"`` an arc of
+    ``radius`` m about it from ``center + (radius, 0, 0)`` (counter-clockwise, horizontal), each
+    ``speed (duration + ramp)`` long: ``duration`` s at speed between sin^2 ramps of
+    ``ramp = max(pi speed / (2 accel), min_ramp)`` s (their peak tangential acceleration
+    ``accel`` m/s^2, or less), then a dwell of ``dwell`` s."""
+    if kind not in SCANS:
+        raise SimInputError(f"unknown scan {kind!r}; expected one of {SCANS}")
+    for name, v in (("speed", speed), ("duration", duration), ("accel", accel), ("radius", radius)):
+        if not (np.isfinite(v) and v > 0):
+            raise SimInputError(f"{name} must be > 0, got {v}")
+    c = home_pose(geometry).tip if center is None else np.asarray(center, float)
+    ramp = max(math.pi * speed / (2.0 * accel), min_ramp)
+    length = speed * (duration + ramp)
+    if kind == "line":
+        a, b = c - [length / 2, 0.0, 0.0], c + [length / 2, 0.0, 0.0]
+        segs, start = [("line", a, b)], a
+    else:
+        segs, start = [("arc", c, float(radius), 0.0, length)], c + [radius, 0.0, 0.0]
+    return _plan(geometry, kind, segs, speed, dt, ramp, settle, dwell, start, 0)
 
 
 TRAJECTORIES = {"line": line, "circle": circle, "raster": raster, "points30": points30}
