@@ -11,6 +11,15 @@ own vibrations are reported from the closed-form model (the hub on the tripod's 
                 the time after the move until the tip stays within 1 um and 0.1 um
 - ``reversal``  each measuring point approached from +- along each axis: the reversal error
                 from the runners' friction, twin and closed form (``errors.servo_friction_reversal``)
+- ``speed``     a short line and an arc scanned at 0.1 .. 100 mm/s on the elastic frame: the tip
+                error of the estimate and its dynamic part (``sim.dynamic_error``)
+- ``envelope``  the speed and acceleration limits within which the dynamic error stays below a
+                fraction of the static AM sigma, for the design and actual tables, and the wait
+                after a move
+
+``--frame elastic`` (``modes``, ``settle``; the default of ``speed`` and ``envelope``): the twin
+with the elastic frame (its hinges' springs following the runners, ``sim.FrameSprings``); its
+modes are checked against ``errors.coupled_modes``.
 """
 
 from __future__ import annotations
@@ -25,7 +34,12 @@ from .outputs import Outputs
 
 __all__ = ["register", "STUDIES"]
 
-STUDIES = ("modes", "settle", "reversal")
+STUDIES = ("modes", "settle", "reversal", "speed", "envelope")
+FRAMES = ("rigid", "elastic")
+#: the speed study's modes: the paper mode's Eq (5) is ill-conditioned about home (its dynamic part does
+#: not converge in the step); the fused mode needs the readings' covariance
+SPEED_MODES = ("encoder", "mechanism")
+DEFAULT_SPEEDS_MM_S = tuple(float(v) for v in np.round(np.logspace(-1, 2, 7), 4))
 THRESHOLDS_M = (1e-6, 1e-7)
 # m/s, s: slow enough (with sim.REVERSAL_RAMP's gentle stop) that the loops' lag is well below the friction's
 REVERSAL_SPEED, REVERSAL_DWELL = 5e-4, 0.2
@@ -67,16 +81,20 @@ def register(sub) -> None:
     r.add_argument("--png", metavar="FILE", help="write the reversal error per point and axis")
     r.add_argument("--json", action="store_true", help="JSON in SI units")
     r.set_defaults(run=run_reversal)
-    for study in (m, s, r):  # the machine file after the study too (scripts.cli adds it after "dynamics")
+    for study in (m, s):
+        study.add_argument("--frame", choices=FRAMES, default="rigid",
+                           help="the twin's frame: rigid (default) or elastic (the legs bend, sim.FrameSprings)")
+    sp, en = _register_speed(studies)
+    for study in (m, s, r, sp, en):  # the machine file after the study too (scripts.cli adds it after "dynamics")
         study.add_argument("--config", metavar="FILE", default=argparse.SUPPRESS,
                            help="machine file (default: models/machine.toml, the nominal machine)")
 
 
-def _twin(g, **overrides):
+def _twin(g, frame="rigid", **overrides):
     from sim import ModelSettings, VirtualMachine
 
     settings = ModelSettings.from_geometry(g, **overrides)
-    return settings, VirtualMachine(g, settings=settings)
+    return settings, VirtualMachine(g, settings=settings, frame=frame)
 
 
 def _frame_modes(g, poses):
@@ -93,12 +111,13 @@ def run_modes(args) -> int:
     g = load(args)
     tip = kin.home_pose(g).tip if args.at is None else np.asarray(args.at, float) * 1e-3
     z = kin.inverse(g, tip)
-    _, vm = _twin(g)
+    settings, vm = _twin(g, args.frame)
     twin = linear_modes(vm, z)
     pose = kin.forward(g, z)
     frame = _frame_modes(g, pose)
-    out = {"tip_m": tip.tolist(), **twin.to_dict(),
-           "twin_model": "rigid frame held by the motors' loops ([dynamics.servo]); Coulomb friction not linearised",
+    out = {"tip_m": tip.tolist(), **twin.to_dict(), "frame_setting": args.frame,
+           "twin_model": (f"{args.frame} frame held by the motors' loops ([dynamics.servo]); Coulomb friction not "
+                          "linearised"),
            "frame": {"frequencies_hz": frame.frequencies[:6].tolist(),
                      "mode_shapes": np.swapaxes(frame.shapes, -1, -2)[:6].tolist(),
                      "damping_ratio_assumed": g.physics.structural_damping_ratio,
@@ -110,16 +129,23 @@ def run_modes(args) -> int:
         first = np.array([linear_modes(vm, zk).frequencies_hz[0] for zk in zs])
         frame_first = _frame_modes(g, kin.forward(g, zs)).frequencies[:, 0]
         out["map"] = {"tips_m": pts.tolist(), "twin_first_hz": first.tolist(), "frame_first_hz": frame_first.tolist()}
+    if args.frame == "elastic":
+        out["coupled"] = _coupled(g, settings, vm, pose, twin, kin.inverse(g, kin.measuring_points(g)) if args.map else None)
     if args.json:
         dump_json(out)
         return 0
     print(f"machine          {g.name}, tip {mm(tip, 2)} mm")
-    print("twin (servo-held rigid frame):")
+    print(f"twin (servo-held {args.frame} frame):")
     for f, zeta, shape in zip(twin.frequencies_hz, twin.damping_ratios, twin.tip_shapes):
         print(f"  {f:9.3f} Hz  zeta {zeta:.4f}  tip along {np.round(shape, 3).tolist()}")
     print(f"  ({twin.dropped} non-oscillating eigenvalues dropped: the soft loops')")
     print("elastic frame on the tripod (closed form, motors held):")
     print("  " + ", ".join(f"{f:.2f}" for f in frame.frequencies[:6]) + " Hz")
+    if args.frame == "elastic":
+        c = out["coupled"]
+        for legs in ("ritz", "hinge"):
+            print(f"coupled closed form ({c[legs]['model']}): " + ", ".join(f"{f:.2f}" for f in c[legs]["frequencies_hz"])
+                  + f" Hz; lowest three vs the twin {max(abs(x) for x in c[legs]['relative_difference'][:3]) * 100:.2f} %")
     if args.map:
         print(f"first frequency over the 30 points: twin {min(out['map']['twin_first_hz']):.2f} .. "
               f"{max(out['map']['twin_first_hz']):.2f} Hz, frame {min(out['map']['frame_first_hz']):.2f} .. "
@@ -170,7 +196,7 @@ def _settle(args, g) -> dict:
     from sim import move_trajectory, run_trajectory, settle_time
 
     overrides = {"integrator": args.integrator} | ({} if args.timestep is None else {"timestep": args.timestep})
-    settings, vm = _twin(g, **overrides)
+    settings, vm = _twin(g, args.frame, **overrides)
     home = kin.home_pose(g).tip
     rows = []
     for length_mm in args.moves:
@@ -199,7 +225,7 @@ def _settle(args, g) -> dict:
                      "move_end_s": end_time, "settle_time_s": times,
                      "final_offset_m": float(np.linalg.norm(run.tip_true[-1] - b))})
     return {"thresholds_m": list(THRESHOLDS_M), "moves": rows, "dwell_s": args.dwell,
-            "timestep_s": settings.timestep, "integrator": settings.integrator}, last
+            "timestep_s": settings.timestep, "integrator": settings.integrator, "frame": args.frame}, last
 
 
 def run_reversal(args) -> int:
@@ -259,3 +285,303 @@ def _reversal(args, g) -> dict:
             "model": "the runners' and the spherical joints' Coulomb friction over the servo stiffness, when the "
                      "motion stops (rigid frame: the frame's compliance is not in the twin); after the dwell "
                      "MuJoCo's soft friction has crept"}
+
+
+# ---- the elastic twin: its coupled modes, the speed study, the envelope ------------------------------
+
+def _coupled(g, settings, vm, pose, twin, map_motors=None) -> dict:
+    """The elastic twin's modes against the coupled closed forms (``errors.coupled_modes``): the
+    legs as Ritz beams (the independent model) and as the twin's hinged bars."""
+    import kinematics as kin
+    from errors import FrameModel, coupled_modes
+    from sim import FrameSprings
+
+    frame = FrameModel.from_geometry(g, bearings=vm.template.bearings)
+    beta = FrameSprings(vm).beta
+    p = g.physics
+
+    def model(legs, ps):
+        return coupled_modes(frame, ps, g.motor_direction, motor_mass=settings.armature + p.carriage_mass,
+                             runner_mass=p.runner_mass, kp=settings.motor_kp, kv=settings.motor_kv,
+                             structural_damping=beta, legs=legs)
+
+    out = {}
+    f = twin.frequencies_hz[:6]
+    for legs, text in (("ritz", "legs as Ritz beams"), ("hinge", "legs as the twin's hinged bars")):
+        c = model(legs, pose)
+        out[legs] = {"model": text, "frequencies_hz": c.frequencies[:6].tolist(),
+                     "damping_ratios": c.damping_ratios[:6].tolist(),
+                     "relative_difference": (c.frequencies[:len(f)] / f[:len(c.frequencies)] - 1).tolist()}
+    if map_motors is not None:
+        out["map_ritz_first_hz"] = [float(model("ritz", kin.forward(g, z)).frequencies[0]) for z in map_motors]
+    return out
+
+
+def _register_speed(studies):
+    sp = studies.add_parser("speed", help="dynamic error of a scanned line and arc against the speed (elastic frame)")
+    sp.add_argument("--speeds", type=finite_float, nargs="+", default=list(DEFAULT_SPEEDS_MM_S), metavar="MM_S",
+                    help="scan speeds in mm/s (default 7 log-spaced, 0.1 .. 100)")
+    _scan_arguments(sp)
+    sp.add_argument("--png", metavar="FILE", help="write the dynamic error against the speed")
+    sp.add_argument("--rrd", metavar="FILE", help="write a Rerun recording of the fastest line (the vibrating frame)")
+    sp.add_argument("--json", action="store_true", help="JSON in SI units")
+    sp.set_defaults(run=run_speed)
+    en = studies.add_parser("envelope", help="the speed and acceleration limits of a dynamic error below a fraction "
+                                             "of the static AM sigma (design and actual tables)")
+    en.add_argument("--fraction", type=finite_float, default=0.1,
+                    help="the dynamic error's limit as a fraction of the AM sigma (default 0.1)")
+    en.add_argument("--speeds", type=finite_float, nargs="+", default=list(DEFAULT_SPEEDS_MM_S), metavar="MM_S",
+                    help="scan speeds in mm/s (default 7 log-spaced, 0.1 .. 100)")
+    en.add_argument("--accels", type=finite_float, nargs="+", default=[0.001, 0.01, 0.1, 1.0], metavar="M_S2",
+                    help="peak accelerations of the moves in m/s^2 (default 0.001 0.01 0.1 1)")
+    en.add_argument("--move-accel", type=finite_float, default=0.5, metavar="M_S2",
+                    help="the move after which the wait is measured: 10 mm along x at this peak acceleration "
+                         "(default 0.5, as dynamics settle) and 50 mm/s")
+    _scan_arguments(en)
+    en.add_argument("--json", action="store_true", help="JSON in SI units")
+    en.set_defaults(run=run_envelope)
+    return sp, en
+
+
+def _scan_arguments(p) -> None:
+    from sim import SCANS
+
+    p.add_argument("--trajectories", nargs="+", choices=SCANS, default=list(SCANS), help="default: line circle")
+    p.add_argument("--duration", type=finite_float, default=0.2, metavar="S",
+                   help="time at speed of each scan in s (default 0.2; the paths are speed x (duration + ramp) long)")
+    p.add_argument("--accel", type=finite_float, default=0.5, metavar="M_S2",
+                   help="peak acceleration of the scans' sin^2 ramps in m/s^2 (default 0.5; ramps at least 50 ms)")
+    p.add_argument("--radius", type=finite_float, default=10.0, metavar="MM", help="the arc's radius (default 10 mm)")
+    p.add_argument("--mode", choices=SPEED_MODES, default="encoder",
+                   help="the measuring mode (default encoder; the paper mode's Eq (5) is ill-conditioned about home)")
+    p.add_argument("--frame", choices=FRAMES, default="elastic", help="the twin's frame (default elastic)")
+    p.add_argument("--timestep", type=finite_float, default=None, metavar="S",
+                   help="the twin's timestep in s (default the machine file's; RK4: halving it changes the "
+                        "figures by < 1 %%)")
+
+
+def _check_scan(args) -> None:
+    names = ["accel", "duration", "radius"] + (["timestep"] if args.timestep is not None else [])
+    names += ["fraction", "move_accel"] if hasattr(args, "fraction") else []
+    for name in names:
+        if not getattr(args, name) > 0:
+            raise UsageError(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
+    for name in ("speeds", "accels"):
+        values = getattr(args, name, None)
+        if values is not None and any(not v > 0 for v in values):
+            raise UsageError(f"--{name} must be > 0, got {values}")
+
+
+def _scan(args, g, vm, settings, speeds_m_s, progress=None):
+    """Each trajectory at each speed: the run's dynamic error (whole run, and its cruise), and
+    the runs."""
+    import kinematics as kin
+    from sim import dynamic_error, run_trajectory, scan_trajectory
+
+    dt = settings.timestep
+    out, runs = {}, {}
+    total, done = len(args.trajectories) * len(speeds_m_s), 0
+    for kind in args.trajectories:
+        rows = {k: [] for k in ("max_dynamic_error_m", "rms_dynamic_error_m", "max_tip_error_m", "rms_tip_error_m",
+                                "max_deflection_m", "cruise_max_dynamic_error_m", "ramp_s", "length_m",
+                                "peak_acceleration_m_s2")}
+        for v in speeds_m_s:
+            tr = scan_trajectory(g, kind, v, dt, duration=args.duration, accel=args.accel, radius=args.radius * 1e-3)
+            kin.inverse(g, tr.tips[[0, len(tr.tips) // 2, -1]])  # outside the workspace: OutOfWorkspace
+            run = run_trajectory(vm, tr, noise=False)
+            e = dynamic_error(vm, run, mode=args.mode)
+            summary = e.summary()
+            start = round(0.05 / dt) + round(tr.ramp / dt)  # the hold, then the ramp: the cruise follows
+            cruise = (e.index >= start) & (e.index <= start + round(args.duration / dt))
+            for key, value in summary.items():
+                rows[key].append(value)
+            rows["cruise_max_dynamic_error_m"].append(float(np.linalg.norm(e.dynamic[cruise], axis=-1).max())
+                                                      if cruise.any() else 0.0)
+            rows["ramp_s"].append(tr.ramp)
+            rows["length_m"].append(float(v * (args.duration + tr.ramp)))
+            rows["peak_acceleration_m_s2"].append(float(math.pi * v / (2 * tr.ramp)))
+            runs[kind, v] = run
+            done += 1
+            if progress is not None:
+                progress(done, total)
+        out[kind] = rows
+    return out, runs
+
+
+class _MujocoWarningsAsErrors:
+    """MuJoCo prints its warnings (an unstable simulation, ...) to stderr itself; a dynamic run
+    raises them as ``sim.SimulationWarning`` (one line, exit 2): the printout is silenced here."""
+
+    def __enter__(self):
+        import mujoco
+
+        self.saved = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda message: None)
+
+    def __exit__(self, *exc):
+        import mujoco
+
+        mujoco.set_mju_user_warning(self.saved)
+
+
+def _speed_settings(args, g):
+    overrides = {"integrator": "RK4"} | ({} if args.timestep is None else {"timestep": args.timestep})
+    return _twin(g, args.frame, **overrides)
+
+
+def run_speed(args) -> int:
+    _check_scan(args)
+    g = load(args)
+    speeds = sorted(v * 1e-3 for v in args.speeds)
+    with Outputs() as outputs:
+        png = outputs.file(args.png, "--png") if args.png else None
+        rrd = outputs.file(args.rrd, "--rrd") if args.rrd else None
+        settings, vm = _speed_settings(args, g)
+        progress = Progress("dynamics speed")
+        with _MujocoWarningsAsErrors():
+            rows, runs = _scan(args, g, vm, settings, speeds, progress)
+        progress.close()
+        out = {"speeds_m_s": speeds, "trajectories": rows, "mode": args.mode, "frame": args.frame,
+               "integrator": settings.integrator, "timestep_s": settings.timestep, "duration_s": args.duration,
+               "radius_m": args.radius * 1e-3, "ramp_peak_acceleration_m_s2": args.accel,
+               "definition": "dynamic error: the estimate's error against the truth minus the quasi-static machine's "
+                             "at the motor positions the encoders read (sim.dynamic_error); deflection: the true tip "
+                             "minus the quasi-static tip there"}
+        if rrd is not None:
+            from sim import write_rrd
+
+            kind = args.trajectories[0]
+            write_rrd(rrd, runs[kind, speeds[-1]], vm, g, mode=args.mode, recording_id=outputs.run_id,
+                      metadata={"run_id": outputs.run_id, "command": outputs.command, "study": "dynamics speed"})
+        if png is not None:
+            from .figures_dynamics import speed_figure
+
+            speed_figure(out, png)
+    if args.json:
+        dump_json(out)
+        return 0
+    print(f"machine {g.name}: {args.frame} frame, {args.mode} mode, {settings.integrator} at "
+          f"{settings.timestep * 1e3:g} ms; scans of {args.duration:g} s at speed")
+    for kind, r in rows.items():
+        print(f"  {kind}:")
+        for k, v in enumerate(speeds):
+            print(f"    {v * 1e3:8.3f} mm/s: dynamic error max {r['max_dynamic_error_m'][k] * 1e9:9.3f} nm, rms "
+                  f"{r['rms_dynamic_error_m'][k] * 1e9:9.3f} nm (cruise max {r['cruise_max_dynamic_error_m'][k] * 1e9:9.3f}"
+                  f" nm); tip error max {r['max_tip_error_m'][k] * 1e9:9.3f} nm; deflection max "
+                  f"{r['max_deflection_m'][k] * 1e6:.3f} um")
+    for name, path in (("figure", args.png), ("recording", args.rrd)):
+        if path:
+            print(f"{name} {path}")
+    return 0
+
+
+def _limit(xs, errors, threshold):
+    """The largest x (ascending xs) up to which every error is <= threshold, interpolated log-log
+    to the crossing; (value, bound): bound "at" (a crossing), "above" (none failed: at least the
+    largest x), "below" (the smallest x fails already)."""
+    e = np.maximum(np.asarray(errors, float), 1e-300)
+    bad = np.flatnonzero(e > threshold)
+    if bad.size == 0:
+        return float(xs[-1]), "above"
+    k = int(bad[0])
+    if k == 0:
+        return float(xs[0]), "below"
+    lx, le = np.log([xs[k - 1], xs[k]]), np.log([e[k - 1], e[k]])
+    return float(np.exp(lx[0] + (math.log(threshold) - le[0]) * (lx[1] - lx[0]) / (le[1] - le[0]))), "at"
+
+
+def _move_errors(args, g, vm, settings, accels):
+    """10 mm moves along x through home with 0.2 s sin^2 ramps at peak accelerations ``accels``
+    (the cruise speed 2 a T / pi, 50 ms at it): each move's largest dynamic error while moving."""
+    import kinematics as kin
+    from sim import dynamic_error, move_trajectory, run_trajectory
+
+    dt, ramp = settings.timestep, 0.2
+    home = kin.home_pose(g).tip
+    out = []
+    for a in accels:
+        v = 2 * a * ramp / math.pi
+        length = v * (ramp + 0.05)
+        tr = move_trajectory(g, home - [length / 2, 0, 0], home + [length / 2, 0, 0], v, dt, ramp=ramp, dwell=0.02)
+        kin.inverse(g, tr.tips[[0, -1]])
+        run = run_trajectory(vm, tr, noise=False)
+        out.append(dynamic_error(vm, run, mode=args.mode).summary()["max_dynamic_error_m"])
+    return np.array(out)
+
+
+def _wait(args, g, vm, settings, thresholds):
+    """After a 10 mm move at ``--move-accel`` and 50 mm/s: the time from the move's end until the
+    dynamic error stays below each threshold (0.5 ms samples over 0.3 s; NaN: not within it)."""
+    import kinematics as kin
+    from sim import dynamic_error, move_trajectory, run_trajectory
+
+    dt = settings.timestep
+    home = kin.home_pose(g).tip
+    length, v = 0.01, min(0.05, math.sqrt(2 * args.move_accel * 0.01 / math.pi))
+    ramp = math.pi * v / (2 * args.move_accel)
+    dwell = 0.3
+    tr = move_trajectory(g, home - [length / 2, 0, 0], home + [length / 2, 0, 0], v, dt, ramp=ramp, dwell=dwell)
+    run = run_trajectory(vm, tr, noise=False)
+    end = len(tr.times) - round(dwell / dt) - 1
+    idx = np.arange(end, len(tr.times), max(1, round(5e-4 / dt)))
+    e = np.linalg.norm(dynamic_error(vm, run, mode=args.mode, index=idx).dynamic, axis=-1)
+    waits = []
+    for t in thresholds:
+        out = np.flatnonzero(e > t)
+        if out.size == 0:
+            waits.append(0.0)
+        elif out[-1] >= len(idx) - 2:
+            waits.append(float("nan"))
+        else:
+            waits.append(float(run.times[idx[out[-1] + 1]] - run.times[end]))
+    return {"move_m": length, "speed_m_s": v, "peak_acceleration_m_s2": args.move_accel, "ramp_s": ramp,
+            "max_dynamic_error_after_m": float(e.max())}, waits
+
+
+def run_envelope(args) -> int:
+    _check_scan(args)
+    import kinematics as kin
+    from errors import InputModel, NominalState, analytic_model
+
+    g = load(args)
+    speeds = sorted(v * 1e-3 for v in args.speeds)
+    accels = sorted(args.accels)
+    state = NominalState.from_tips(g, kin.measuring_points(g))
+    sigma = {t: float(analytic_model(state, InputModel.from_table(g, t), mode=args.mode).sigma.min())
+             for t in ("design", "actual")}
+    settings, vm = _speed_settings(args, g)
+    progress = Progress("dynamics envelope")
+    thresholds = [args.fraction * sigma[t] for t in ("design", "actual")]
+    with _MujocoWarningsAsErrors():
+        rows, _ = _scan(args, g, vm, settings, speeds, progress)
+        scan = np.max([rows[k]["cruise_max_dynamic_error_m"] for k in args.trajectories], axis=0)
+        moves = _move_errors(args, g, vm, settings, accels)
+        move, waits = _wait(args, g, vm, settings, thresholds)
+    progress.close()
+    tables = {}
+    for (t, thr), wait in zip(zip(("design", "actual"), thresholds), waits):
+        vmax, vb = _limit(speeds, scan, thr)
+        amax, ab = _limit(accels, moves, thr)
+        tables[t] = {"am_sigma_m": sigma[t], "threshold_m": thr, "speed_limit_m_s": vmax, "speed_limit_bound": vb,
+                     "acceleration_limit_m_s2": amax, "acceleration_limit_bound": ab, "wait_after_move_s": wait}
+    out = {"mode": args.mode, "frame": args.frame, "fraction": args.fraction, "tables": tables,
+           "speeds_m_s": speeds, "scan_cruise_max_dynamic_error_m": scan.tolist(), "accelerations_m_s2": accels,
+           "move_max_dynamic_error_m": moves.tolist(), "wait_move": move, "integrator": settings.integrator,
+           "timestep_s": settings.timestep,
+           "definition": "am_sigma_m: the AM's smallest per-axis sigma over the 30 points (Table 1 column); the speed "
+                         "limit from the scans' cruise (line and arc), the acceleration limit from 10 mm-class moves "
+                         "with 0.2 s sin^2 ramps; bound 'above': no scanned value failed (the limit is at least it), "
+                         "'below': the smallest failed"}
+    if args.json:
+        dump_json(out)
+        return 0
+    print(f"machine {g.name}: {args.frame} frame, {args.mode} mode; dynamic error below {args.fraction:g} x the AM sigma")
+    words = {"above": ">=", "below": "<", "at": "<="}
+    for t, r in tables.items():
+        wait = r["wait_after_move_s"]
+        print(f"  {t:6s} (sigma {r['am_sigma_m'] * 1e9:.1f} nm, limit {r['threshold_m'] * 1e9:.2f} nm): scan at "
+              f"{words[r['speed_limit_bound']]} {r['speed_limit_m_s'] * 1e3:.3g} mm/s, accelerate at "
+              f"{words[r['acceleration_limit_bound']]} {r['acceleration_limit_m_s2']:.3g} m/s^2, wait "
+              f"{'> 300' if math.isnan(wait) else f'{wait * 1e3:.1f}'} ms after a 10 mm move at "
+              f"{args.move_accel:g} m/s^2")
+    return 0

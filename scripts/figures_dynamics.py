@@ -1,4 +1,5 @@
-"""Figures of ``tetracmm dynamics``: settle time against move length, reversal error per point."""
+"""Figures of ``tetracmm dynamics``: settle time against move length, reversal error per point, the
+dynamic error against the scan speed."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 
 from .figures import new_figure, save
 
-__all__ = ["settle_figure", "reversal_figure"]
+__all__ = ["settle_figure", "reversal_figure", "speed_figure"]
 
 
 def settle_figure(result: dict, path) -> Path:
@@ -43,4 +44,24 @@ def reversal_figure(result: dict, path) -> Path:
     ax.set_ylabel("reversal error (um)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, ncol=3)
+    return save(fig, path)
+
+
+def speed_figure(result: dict, path) -> Path:
+    """The dynamic error (max and rms) and the frame's deflection against the scan speed, one
+    colour per trajectory (log-log)."""
+    fig, ax = new_figure(figsize=(6.4, 4.2))
+    v = np.array(result["speeds_m_s"]) * 1e3
+    for k, (name, r) in enumerate(result["trajectories"].items()):
+        c = f"C{k}"
+        ax.plot(v, np.maximum(r["max_dynamic_error_m"], 1e-15), "o-", color=c, label=f"{name}: max")
+        ax.plot(v, np.maximum(r["rms_dynamic_error_m"], 1e-15), "s--", color=c, alpha=0.6, label=f"{name}: rms")
+        ax.plot(v, r["max_deflection_m"], ":", color=c, alpha=0.6, label=f"{name}: frame deflection")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("scan speed (mm/s)")
+    ax.set_ylabel("m")
+    ax.set_title(f"dynamic error, {result['mode']} mode, {result['frame']} frame")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
     return save(fig, path)

@@ -40,7 +40,7 @@ from .mjcf import MACHINE_XML, SCENE_XML, ModelSettings, generated_files, refere
 from .quaternions import quat_to_matrix, rotation_to_quat
 from .components import COMPONENT_SOURCES, ComponentErrors
 from .perturb import ALL_SOURCES, DEFAULT_RANDOM_SHARE, PARAMETERS, SOURCES, Injection, Perturbation, inject
-from .rrd import log_elastic, log_run, open_recording, write_rrd
+from .rrd import VIBRATION_MAGNIFICATION, log_elastic, log_run, log_vibration, open_recording, write_rrd
 from .seeding import independent_seeds
 from .statics import ComplianceSurvey, Equilibria, compliance_survey, equilibria, leg_shapes, twin_compliance
 from .trajectories import SCANS, TRAJECTORIES, Trajectory
@@ -60,7 +60,7 @@ __all__ = [
     "rotation_to_quat", "write_model",
     "ALL_SOURCES", "COMPONENT_SOURCES", "ComponentErrors",
     "DEFAULT_RANDOM_SHARE", "PARAMETERS", "SOURCES", "Injection", "Perturbation", "inject",
-    "log_elastic", "log_run", "open_recording", "write_rrd",
+    "VIBRATION_MAGNIFICATION", "log_elastic", "log_run", "log_vibration", "open_recording", "write_rrd",
     "independent_seeds",
     "ComplianceSurvey", "Equilibria", "compliance_survey", "equilibria", "leg_shapes", "twin_compliance",
     "SCANS", "TRAJECTORIES", "Trajectory", "scan_trajectory", "build_trajectory", "move_trajectory",

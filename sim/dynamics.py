@@ -59,6 +59,8 @@ class DynamicRun:
     body_pos : (n, nbody, 3) m, body_quat : (n, nbody, 4) (w, x, y, z), world frame
     wall_seconds : s           time spent stepping and recording
     settings : dict            integrator, timestep, solref, solimp, servo gains
+    qpos : (n, nq) or None     the state of every step (the steps from Python, e.g. the elastic
+                               frame's: its legs' shapes in the recording; None from a rollout)
     """
 
     trajectory: Trajectory
@@ -73,6 +75,7 @@ class DynamicRun:
     body_quat: np.ndarray
     wall_seconds: float
     settings: dict
+    qpos: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -339,7 +342,8 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     rec = None if (rk4 or loop or springs is not None) else _rollout(vm, ctrl, progress)
     if rec is None:
         rec = _python_steps(vm, ctrl, rk4, check_every, progress, springs)
-    enc, las, tip, res, bpos, bquat = rec
+    enc, las, tip, res, bpos, bquat = rec[:6]
+    qpos = rec[6] if len(rec) > 6 else None
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(n, n)
@@ -354,7 +358,7 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     return DynamicRun(trajectory=trajectory, times=trajectory.times.copy(), motors=trajectory.motors,
                       encoders=vm.encoders_from_slides(enc), lasers=las, tip_true=tip,
                       residual=res.max(axis=1) if res.size else np.zeros(n), body_names=names,
-                      body_pos=bpos, body_quat=bquat, wall_seconds=wall, settings=_settings_dict(m))
+                      body_pos=bpos, body_quat=bquat, wall_seconds=wall, settings=_settings_dict(m), qpos=qpos)
 
 
 def _rollout(vm, ctrl, progress):
@@ -409,10 +413,12 @@ def _python_steps(vm, ctrl, rk4, check_every, progress, springs=None):
     eq_rows = 3 * int(sum(m.eq_type == mujoco.mjtEq.mjEQ_CONNECT))
     res = np.empty((n, eq_rows // 3))
     bpos, bquat = np.empty((n, nb, 3)), np.empty((n, nb, 4))
+    qpos = np.empty((n, m.nq))
     sd, sl, st = vm._enc, vm._las, vm._tip_sensor
     every = max(1, n // 100)
     for k in range(n):
         d.ctrl[:] = ctrl[k]
+        qpos[k] = d.qpos
         if rk4:  # RK4 leaves its last stage in data: evaluate step k first
             mujoco.mj_forward(m, d)
             if springs is not None:
@@ -432,7 +438,7 @@ def _python_steps(vm, ctrl, rk4, check_every, progress, springs=None):
         if progress is not None and k % every == 0:
             progress(k, n)
     _check_warnings(d, seen, n, d.time)
-    return enc, las, tip, res, bpos, bquat
+    return enc, las, tip, res, bpos, bquat, qpos
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -610,9 +616,15 @@ class DynamicError:
     times : (k,) s
     error : (k, 3) m            the machine's estimate (``mode``, the nominal geometry) minus the true tip
     quasi_static_error : (k, 3) m   the same at rest at the same motor positions (the encoders' readings)
-    dynamic : (k, 3) m          ``error - quasi_static_error``: what the motion adds to the error
+    dynamic : (k, 3) m          ``error - quasi_static_error - rest_offset``: what the motion adds
+                                to the error
     deflection : (k, 3) m       the true tip minus the quasi-static true tip: the frame's dynamic
                                 deflection (``dynamic + deflection`` is the estimate's own change)
+    rest_offset : (3,) m        ``error - quasi_static_error`` at the last sample before the command
+                                moves (at rest, after the run's initial hold):
+                                the soft loops' static violation under the machine's weight (the
+                                dynamic twin's readings differ from the exact projection's by it,
+                                ~2.6e-10 m in encoder mode), not a dynamic error
     mode : str
     """
 
@@ -622,6 +634,7 @@ class DynamicError:
     quasi_static_error: np.ndarray
     dynamic: np.ndarray
     deflection: np.ndarray
+    rest_offset: np.ndarray
     mode: str
 
     def summary(self) -> dict:
@@ -637,12 +650,19 @@ def dynamic_error(vm: VirtualMachine, run: DynamicRun, *, mode: str = "encoder",
     """The tip error of ``run``'s estimate (``mode``, ``vm.geometry`` nominal) against the truth
     and its dynamic part: the error minus that of the quasi-static machine (``vm.measure``, no
     random parts) at the motor positions the encoders read at the same samples. The samples:
-    ``index`` (ints into the run), default ``samples`` evenly over the run. Moves ``vm``."""
+    ``index`` (ints into the run), default ``samples`` evenly from the last sample before the
+    command moves (the soft loops have settled in the run's hold) to the end; that sample before
+    the command moves (at rest) is evaluated too, its difference is the rest offset taken off (a run
+    without a hold: its first sample, offset 0). Moves ``vm``."""
     g = vm.geometry
-    idx = (np.unique(np.linspace(0, run.steps - 1, min(int(samples), run.steps)).astype(int)) if index is None
-           else np.asarray(index, int))
+    moved = np.flatnonzero(np.any(run.motors != run.motors[0], axis=1))
+    rest = max(int(moved[0]) - 1, 0) if moved.size else run.steps - 1
+    start = rest if moved.size else 0
+    idx = (np.unique(np.linspace(start, run.steps - 1, min(int(samples), run.steps - start)).astype(int))
+           if index is None else np.asarray(index, int))
     if idx.ndim != 1 or idx.size == 0 or idx.min() < 0 or idx.max() >= run.steps:
         raise SimInputError(f"index must be sample numbers in 0 .. {run.steps - 1}")
+    idx = np.concatenate([[rest], idx])
     moving = measure(g, run.encoders[idx], lengths_from_lasers(g, run.lasers[idx]), mode=mode,
                      covariance=covariance, strict=False).tip
     vm.reset()
@@ -651,5 +671,8 @@ def dynamic_error(vm: VirtualMachine, run: DynamicRun, *, mode: str = "encoder",
         g, qs.encoders, lengths_from_lasers(g, qs.lasers), mode=mode, covariance=covariance).tip
     err = moving - run.tip_true[idx]
     qerr = still - qs.tip_true
-    return DynamicError(index=idx, times=run.times[idx], error=err, quasi_static_error=qerr, dynamic=err - qerr,
-                        deflection=run.tip_true[idx] - qs.tip_true, mode=mode)
+    offset = err[0] - qerr[0]
+    k = slice(1, None)
+    return DynamicError(index=idx[k], times=run.times[idx[k]], error=err[k], quasi_static_error=qerr[k],
+                        dynamic=err[k] - qerr[k] - offset, deflection=(run.tip_true[idx] - qs.tip_true)[k],
+                        rest_offset=offset, mode=mode)

@@ -20,6 +20,10 @@ Entities:
   ``point`` timeline: ``legs`` the legs' deflected shapes magnified M times (line strips, apex to
   runner), ``legs_unloaded`` the weightless frame's, ``sag`` the tip's sag vector (magnified, an
   arrow from the weightless tip), ``tip``; float64 scalars ``elastic/sag_{x,y,z}_m``
+* ``vibration_x<M>/...`` (:func:`log_vibration`, a dynamic run of the elastic twin) - on the
+  ``step`` timeline every few steps: ``legs`` the legs' shapes with their dynamic deflection (against
+  the quasi-static machine at the same motor positions) magnified M times, ``legs_static`` that
+  machine's legs; float64 scalars ``metrics/deflection_{x,y,z}_m`` (the tip's, true size)
 
 Timelines: ``step`` (sequence) and ``sim_time`` (duration, s). A blueprint is saved in the file.
 """
@@ -34,7 +38,7 @@ import numpy as np
 
 from .quaternions import quat_to_matrix, to_xyzw
 
-__all__ = ["write_rrd", "log_run", "log_elastic", "body_meshes", "open_recording", "APPLICATION_ID"]
+__all__ = ["write_rrd", "log_run", "log_elastic", "log_vibration", "VIBRATION_MAGNIFICATION", "body_meshes", "open_recording", "APPLICATION_ID"]
 
 APPLICATION_ID = "tetracmm"
 
@@ -117,22 +121,70 @@ def open_recording(path, blueprint, recording_id=None):
     return rec
 
 
+#: the elastic frame's dynamic deflection (tens of um) drawn this many times larger
+VIBRATION_MAGNIFICATION = 1000.0
+
+
 def write_rrd(path, run, vm, geometry, *, metadata: dict | None = None, mode: str = "encoder",
-              recording_id=None, covariance=None, alarm=None, events=()) -> Path:
+              recording_id=None, covariance=None, alarm=None, events=(), vibration: bool | None = None) -> Path:
     """Write the finished dynamic ``run`` of virtual machine ``vm`` to the ``.rrd`` at ``path``.
 
     ``geometry`` is the measuring model's (nominal) geometry for the estimate; ``metadata``
     (JSON-serialisable) is added to the ``run`` entity; ``recording_id`` as
     :func:`open_recording`; ``covariance`` the fused mode's weights; ``alarm`` the fault alarm of
     every step (an :class:`errors.FaultStatistic`, or None); ``events``: more ``(step, text)`` for
-    the ``events`` log (e.g. the settle instant of ``tetracmm dynamics settle``). Returns the path.
+    the ``events`` log (e.g. the settle instant of ``tetracmm dynamics settle``); ``vibration``
+    (None: whenever ``vm`` has the elastic frame and the run its states) the vibrating frame
+    (:func:`log_vibration`). Returns the path.
     """
     path = Path(path)
     rec = open_recording(path, _blueprint(), recording_id)
+    if vibration is None:
+        vibration = vm.elastic and run.qpos is not None
     with rec:
         log_run(rec, run, vm, geometry, metadata=metadata, mode=mode, covariance=covariance, alarm=alarm,
                 events=events)
+        if vibration:
+            log_vibration(rec, run, vm)
     return path
+
+
+def log_vibration(rec, run, vm, *, magnification: float = VIBRATION_MAGNIFICATION, frames: int = 200) -> str:
+    """Log the elastic frame vibrating in a dynamic ``run`` of ``vm`` (elastic, its states
+    recorded) at ``frames`` steps evenly over the run: the legs' shapes (:func:`sim.statics.leg_shapes`)
+    with their displacement from the quasi-static machine at the same motor positions (the
+    encoders') magnified ``magnification`` times, that machine's legs, and the tip's dynamic
+    deflection (float64, true size). Moves ``vm``. Returns the entity root, ``vibration_x<M>``."""
+    import types
+
+    import rerun as rr
+
+    from .exceptions import SimInputError
+    from .statics import equilibria, leg_shapes
+
+    if not vm.elastic or run.qpos is None:
+        raise SimInputError("the vibrating frame needs a run of the elastic frame with its states (run.qpos)")
+    idx = np.unique(np.linspace(0, run.steps - 1, min(int(frames), run.steps)).astype(int))
+    still = equilibria(vm, run.encoders[idx])
+    moving = types.SimpleNamespace(motors=run.encoders[idx], qpos=run.qpos[idx])
+    shapes = leg_shapes(vm, moving, still, magnification)
+    static = leg_shapes(vm, still, still, 1.0)
+    root = f"vibration_x{magnification:g}"
+    rec.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(f"{root}/note", rr.TextDocument(f"The legs' dynamic deflection (against the quasi-static machine at the "
+                                            f"same motor positions) magnified {magnification:g} times."), static=True)
+    colors = [[230, 120, 40], [60, 160, 230], [120, 200, 80]]
+    for j, k in enumerate(idx):
+        rec.set_time("step", sequence=int(k))
+        rec.set_time("sim_time", duration=float(run.times[k]))
+        rec.log(f"{root}/legs", rr.LineStrips3D(list(shapes[j]), colors=colors, radii=0.002))
+        rec.log(f"{root}/legs_static", rr.LineStrips3D(list(static[j]), colors=[[150, 150, 150]] * 3, radii=0.001))
+    times = [rr.TimeColumn("step", sequence=idx), rr.TimeColumn("sim_time", duration=run.times[idx])]
+    deflection = run.tip_true[idx] - still.tip
+    for a, name in enumerate("xyz"):
+        rec.send_columns(f"metrics/deflection_{name}_m", indexes=times,
+                         columns=rr.Scalars.columns(scalars=np.asarray(deflection[:, a], dtype=np.float64)))
+    return root
 
 
 def log_run(rec, run, vm, geometry, *, metadata: dict | None = None, mode: str = "encoder", covariance=None,

@@ -228,7 +228,7 @@ SCANS = ("line", "circle")
 
 def scan(geometry: Geometry, kind: str, speed: float, dt: float, *, duration: float = 0.2, accel: float = 0.5,
          radius: float = 0.01, center=None, settle: float = 0.05, dwell: float = 0.05,
-         min_ramp: float = 0.01) -> Trajectory:
+         min_ramp: float = 0.05) -> Trajectory:
     """A short scan at ``speed`` m/s for the dynamic-error study, rest to rest from a hold of
     ``settle`` s: ``"line"`` along x centred on ``center`` (default home), ``"circle"`` an arc of
     ``radius`` m about it from ``center + (radius, 0, 0)`` (counter-clockwise, horizontal), each

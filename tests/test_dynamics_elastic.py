@@ -185,7 +185,9 @@ def test_the_inertial_deflection_model_against_the_twin_at_low_acceleration():
     peak = np.linalg.norm(model, axis=1).max()
     assert abs(np.linalg.norm(twin.deflection, axis=1).max() / peak - 1) < 1e-2
     assert np.linalg.norm(twin.deflection - model, axis=1).max() < 0.1 * peak
-    assert np.allclose(twin.dynamic, -twin.deflection, atol=1e-12)  # mechanism mode: the deflection, whole
+    # mechanism mode: the dynamic error is the deflection, whole (less the soft loops' offset at rest)
+    assert np.allclose(twin.dynamic + twin.deflection, -twin.rest_offset, atol=1e-15)
+    assert np.linalg.norm(twin.rest_offset) < 5e-8  # measured 1.1e-8 m (z), against a 1.6 um peak
     tubes = dataclasses.replace(frame.tube, youngs_modulus=1.1 * frame.tube.youngs_modulus)
     stiff = dynamic_error_model(G, dataclasses.replace(frame, tube=tubes), run.encoders, DT,
                                 modes=("mechanism",)).deflection[idx]
