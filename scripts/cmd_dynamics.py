@@ -1,9 +1,9 @@
 """``tetracmm dynamics``: the moving machine (issue 11): its modes, settling and reversal error.
 
 The dynamic twin is the MuJoCo machine with the machine file's ``[dynamics]`` (servo, runner
-friction, integration: ``sim.ModelSettings.from_geometry``). Its frame is rigid here: the frame's
-own vibrations are reported from the closed-form model (the hub on the tripod's springs,
-``errors.tripod_modes``) beside the twin's servo-held modes.
+friction, integration: ``sim.ModelSettings.from_geometry``), its frame rigid by default (``--frame``
+below); the frame's own vibrations are also reported from the closed-form model (the hub on the
+tripod's springs, ``errors.tripod_modes``) beside the twin's servo-held modes.
 
 - ``modes``     the twin's oscillating modes at a pose (``sim.linear_modes``) and the elastic
                 frame's (closed form); ``--map``: the first frequency of both at the 30 points

@@ -14,6 +14,10 @@ simulation, bad qacc, too many constraints, ...) stops the run with
 :class:`~sim.exceptions.SimulationWarning`; warnings are checked every ``check_every`` steps and
 at the end. Laser noise (the ``ed`` random part) is added to each step's readings; the
 other random parts are per-measurement draws of quasi-static runs only.
+
+The elastic frame (``VirtualMachine(frame="elastic")``) runs from Python: its hinges' springs follow
+the runners (:class:`FrameSprings`, written before every step). :func:`dynamic_error` compares a
+run's estimate with the quasi-static machine's at the same motor positions.
 """
 
 from __future__ import annotations

@@ -27,8 +27,10 @@ second-order remainder of the deformed geometry (measured at the 30 points,
 Why hinges (and not legs welded to the hub with transverse springs at the runner, equally
 exact quasi-statically): the legs' mass swings about their roots, so the lowest three natural
 frequencies matched a 3-D beam FE model's within 0.16, 0.16 and 1.8 % in the prototype of this
-realisation (the runner springs: 1.8, 1.8 and 7.6 %, and spurious modes at 168 Hz; not a test here:
-the elastic frame's dynamics are not yet run).
+realisation (the runner springs: 1.8, 1.8 and 7.6 %, and spurious modes at 168 Hz). In the dynamic
+twin (:class:`sim.dynamics.FrameSprings` makes the springs follow the runners in a run) the servo-held
+machine's lowest three modes match the coupled closed form with Ritz beam legs within 0.5 %
+(``tests/test_dynamics_elastic.py``).
 
 The masses come from the machine file (:attr:`kinematics.Geometry.physics`): the frame body
 carries the hub and the stylus at their centre of mass (and any tube inside the hub), each leg

@@ -199,8 +199,8 @@ class VirtualMachine:
         The rigid frame (the legs welded to the hub: the geometric model's machine, whose
         quasi-static truth is the loop closure) or the physical machine's elastic frame (the legs
         on their hinges, :mod:`sim.elastic`: the truth is the static equilibrium under gravity and
-        a tip force, :mod:`sim.equilibrium`). Dynamic runs need the rigid frame (the elastic
-        frame's dynamics are issue 11's).
+        a tip force, :mod:`sim.equilibrium`). Dynamic runs take either (the elastic frame's
+        springs follow the runners step by step, :class:`sim.dynamics.FrameSprings`).
     bearings : bool, optional
         The elastic frame's bearing slides (runner block and spherical joint in series, the
         machine file's stiffness); None: as the machine file's ``bearings.enabled`` says.
