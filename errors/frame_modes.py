@@ -153,7 +153,8 @@ def tripod_mass(model: FrameModel, pose, *, legs: str = "ritz", hub_inertia=None
                     phi = x * li * li / (3.0 * ei)
                 else:
                     phi = np.where(x <= li, x * x * (3.0 * li - x), li * li * (3.0 * x - li)) / (6.0 * ei)  # (..., q)
-                shape = np.einsum("...kc,...kj->...cj", e[..., i, :, :], runner[..., 2 * i:2 * i + 2, :])  # (..., 3, 6+)
+                # (..., 3, 6 + extra)
+                shape = np.einsum("...kc,...kj->...cj", e[..., i, :, :], runner[..., 2 * i:2 * i + 2, :])
                 n = n + phi[..., None, None] * shape[..., None, :, :]
             m = m + mu * np.einsum("...q,...qki,...qkj->...ij", w, n, n)
     return m

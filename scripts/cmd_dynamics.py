@@ -130,7 +130,8 @@ def run_modes(args) -> int:
         frame_first = _frame_modes(g, kin.forward(g, zs)).frequencies[:, 0]
         out["map"] = {"tips_m": pts.tolist(), "twin_first_hz": first.tolist(), "frame_first_hz": frame_first.tolist()}
     if args.frame == "elastic":
-        out["coupled"] = _coupled(g, settings, vm, pose, twin, kin.inverse(g, kin.measuring_points(g)) if args.map else None)
+        zs = kin.inverse(g, kin.measuring_points(g)) if args.map else None
+        out["coupled"] = _coupled(g, settings, vm, pose, twin, zs)
     if args.json:
         dump_json(out)
         return 0
@@ -144,8 +145,10 @@ def run_modes(args) -> int:
     if args.frame == "elastic":
         c = out["coupled"]
         for legs in ("ritz", "hinge"):
-            print(f"coupled closed form ({c[legs]['model']}): " + ", ".join(f"{f:.2f}" for f in c[legs]["frequencies_hz"])
-                  + f" Hz; lowest three vs the twin {max(abs(x) for x in c[legs]['relative_difference'][:3]) * 100:.2f} %")
+            worst = max(abs(x) for x in c[legs]["relative_difference"][:3]) * 100
+            print(f"coupled closed form ({c[legs]['model']}): "
+                  + ", ".join(f"{f:.2f}" for f in c[legs]["frequencies_hz"])
+                  + f" Hz; lowest three vs the twin {worst:.2f} %")
     if args.map:
         print(f"first frequency over the 30 points: twin {min(out['map']['twin_first_hz']):.2f} .. "
               f"{max(out['map']['twin_first_hz']):.2f} Hz, frame {min(out['map']['frame_first_hz']):.2f} .. "
@@ -466,7 +469,8 @@ def run_speed(args) -> int:
         print(f"  {kind}:")
         for k, v in enumerate(speeds):
             print(f"    {v * 1e3:8.3f} mm/s: dynamic error max {r['max_dynamic_error_m'][k] * 1e9:9.3f} nm, rms "
-                  f"{r['rms_dynamic_error_m'][k] * 1e9:9.3f} nm (cruise max {r['cruise_max_dynamic_error_m'][k] * 1e9:9.3f}"
+                  f"{r['rms_dynamic_error_m'][k] * 1e9:9.3f} nm (cruise max "
+                  f"{r['cruise_max_dynamic_error_m'][k] * 1e9:9.3f}"
                   f" nm); tip error max {r['max_tip_error_m'][k] * 1e9:9.3f} nm; deflection max "
                   f"{r['max_deflection_m'][k] * 1e6:.3f} um")
     for name, path in (("figure", args.png), ("recording", args.rrd)):
@@ -575,7 +579,8 @@ def run_envelope(args) -> int:
     if args.json:
         dump_json(out)
         return 0
-    print(f"machine {g.name}: {args.frame} frame, {args.mode} mode; dynamic error below {args.fraction:g} x the AM sigma")
+    print(f"machine {g.name}: {args.frame} frame, {args.mode} mode; dynamic error below {args.fraction:g} x the "
+          "AM sigma")
     words = {"above": ">=", "below": "<", "at": "<="}
     for t, r in tables.items():
         wait = r["wait_after_move_s"]

@@ -34,7 +34,8 @@ from .machine import VirtualMachine
 from .trajectories import Trajectory
 
 __all__ = ["DynamicRun", "run_trajectory", "servo_commands", "static_load", "path_load", "LOAD_KNOTS", "WARNING_NAMES",
-           "TwinModes", "linear_modes", "FrameSprings", "DynamicError", "dynamic_error", "settle_time", "reversal", "REVERSAL_RAMP"]
+           "TwinModes", "linear_modes", "FrameSprings", "DynamicError", "dynamic_error", "settle_time", "reversal",
+           "REVERSAL_RAMP"]
 
 
 def _warning_names():

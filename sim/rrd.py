@@ -38,7 +38,8 @@ import numpy as np
 
 from .quaternions import quat_to_matrix, to_xyzw
 
-__all__ = ["write_rrd", "log_run", "log_elastic", "log_vibration", "VIBRATION_MAGNIFICATION", "body_meshes", "open_recording", "APPLICATION_ID"]
+__all__ = ["write_rrd", "log_run", "log_elastic", "log_vibration", "VIBRATION_MAGNIFICATION", "body_meshes",
+           "open_recording", "APPLICATION_ID"]
 
 APPLICATION_ID = "tetracmm"
 

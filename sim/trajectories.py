@@ -21,8 +21,8 @@ from kinematics import Geometry, RequestTooLarge, check_memory, home_pose, inver
 
 from .exceptions import SimInputError
 
-__all__ = ["Trajectory", "TRAJECTORIES", "SCANS", "line", "move", "circle", "raster", "points30", "build", "cruise_speed",
-           "scan"]
+__all__ = ["Trajectory", "TRAJECTORIES", "SCANS", "line", "move", "circle", "raster", "points30", "build",
+           "cruise_speed", "scan"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -160,7 +160,8 @@ def test_the_speed_studys_figures_converge_in_the_step():
         tr = scan_trajectory(G, "line", 0.1, dt, duration=0.02, accel=1.0)
         run = run_trajectory(vm, tr, noise=False)
         idx = np.arange(0, run.steps, int(round(1e-3 / dt)))
-        figures[dt] = {mode: dynamic_error(vm, run, mode=mode, index=idx).summary() for mode in ("encoder", "mechanism")}
+        figures[dt] = {mode: dynamic_error(vm, run, mode=mode, index=idx).summary()
+                       for mode in ("encoder", "mechanism")}
     for mode in ("encoder", "mechanism"):
         for key in ("max_dynamic_error_m", "rms_dynamic_error_m"):
             a, b = figures[DT][mode][key], figures[DT / 2][mode][key]
