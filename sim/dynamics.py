@@ -200,7 +200,9 @@ def _springs(vm):
 
     if vm._layout.elastic is None:
         return None
-    springs = FrameSprings(vm)
+    springs = vm.__dict__.get("_frame_springs")
+    if springs is None:  # one per machine (its settings and model are fixed)
+        springs = vm.__dict__["_frame_springs"] = FrameSprings(vm)
     mujoco.mj_kinematics(vm.model, vm.data)
     springs.update(vm.model, vm.data)
     return springs
