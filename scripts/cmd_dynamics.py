@@ -341,6 +341,8 @@ def _register_speed(studies):
                     help="the move after which the wait is measured: 10 mm along x at this peak acceleration "
                          "(default 0.5, as dynamics settle) and 50 mm/s")
     _scan_arguments(en)
+    en.add_argument("--png", metavar="FILE", help="write the dynamic error against speed and acceleration, the limits")
+    en.add_argument("--rrd", metavar="FILE", help="write a Rerun recording of the move the wait is measured after")
     en.add_argument("--json", action="store_true", help="JSON in SI units")
     en.set_defaults(run=run_envelope)
     return sp, en
@@ -538,16 +540,53 @@ def _wait(args, g, vm, settings, thresholds):
             waits.append(float("nan"))
         else:
             waits.append(float(run.times[idx[out[-1] + 1]] - run.times[end]))
+    events = [(end, "the move ends")] + [(int(idx[np.flatnonzero(e > t)[-1] + 1]) if np.any(e > t) else end,
+                                          f"dynamic error below {t * 1e9:.3g} nm from here")
+                                         for t, w in zip(thresholds, waits) if math.isfinite(w)]
     return {"move_m": length, "speed_m_s": v, "peak_acceleration_m_s2": args.move_accel, "ramp_s": ramp,
-            "max_dynamic_error_after_m": float(e.max())}, waits
+            "max_dynamic_error_after_m": float(e.max())}, waits, (run, events)
 
 
 def run_envelope(args) -> int:
     _check_scan(args)
+    g = load(args)
+    with Outputs() as outputs:
+        png = outputs.file(args.png, "--png") if args.png else None
+        rrd = outputs.file(args.rrd, "--rrd") if args.rrd else None
+        out, (run, vm, events) = _envelope(args, g)
+        if rrd is not None:
+            from sim import write_rrd
+
+            write_rrd(rrd, run, vm, g, mode=args.mode, recording_id=outputs.run_id, events=events,
+                      metadata={"run_id": outputs.run_id, "command": outputs.command, "study": "dynamics envelope"})
+        if png is not None:
+            from .figures_dynamics import envelope_figure
+
+            envelope_figure(out, png)
+    tables = out["tables"]
+    if args.json:
+        dump_json(out)
+        return 0
+    print(f"machine {g.name}: {args.frame} frame, {args.mode} mode; dynamic error below {args.fraction:g} x the "
+          "AM sigma")
+    words = {"above": ">=", "below": "<", "at": "<="}
+    for t, r in tables.items():
+        wait = r["wait_after_move_s"]
+        print(f"  {t:6s} (sigma {r['am_sigma_m'] * 1e9:.1f} nm, limit {r['threshold_m'] * 1e9:.2f} nm): scan at "
+              f"{words[r['speed_limit_bound']]} {r['speed_limit_m_s'] * 1e3:.3g} mm/s, accelerate at "
+              f"{words[r['acceleration_limit_bound']]} {r['acceleration_limit_m_s2']:.3g} m/s^2, wait "
+              f"{'> 300' if math.isnan(wait) else f'{wait * 1e3:.1f}'} ms after a 10 mm move at "
+              f"{args.move_accel:g} m/s^2")
+    for name, path in (("figure", args.png), ("recording", args.rrd)):
+        if path:
+            print(f"{name} {path}")
+    return 0
+
+
+def _envelope(args, g):
     import kinematics as kin
     from errors import InputModel, NominalState, analytic_model
 
-    g = load(args)
     speeds = sorted(v * 1e-3 for v in args.speeds)
     accels = sorted(args.accels)
     state = NominalState.from_tips(g, kin.measuring_points(g))
@@ -560,7 +599,7 @@ def run_envelope(args) -> int:
         rows, _ = _scan(args, g, vm, settings, speeds, progress)
         scan = np.max([rows[k]["cruise_max_dynamic_error_m"] for k in args.trajectories], axis=0)
         moves = _move_errors(args, g, vm, settings, accels)
-        move, waits = _wait(args, g, vm, settings, thresholds)
+        move, waits, (run, events) = _wait(args, g, vm, settings, thresholds)
     progress.close()
     tables = {}
     for (t, thr), wait in zip(zip(("design", "actual"), thresholds), waits):
@@ -576,17 +615,4 @@ def run_envelope(args) -> int:
                          "limit from the scans' cruise (line and arc), the acceleration limit from 10 mm-class moves "
                          "with 0.2 s sin^2 ramps; bound 'above': no scanned value failed (the limit is at least it), "
                          "'below': the smallest failed"}
-    if args.json:
-        dump_json(out)
-        return 0
-    print(f"machine {g.name}: {args.frame} frame, {args.mode} mode; dynamic error below {args.fraction:g} x the "
-          "AM sigma")
-    words = {"above": ">=", "below": "<", "at": "<="}
-    for t, r in tables.items():
-        wait = r["wait_after_move_s"]
-        print(f"  {t:6s} (sigma {r['am_sigma_m'] * 1e9:.1f} nm, limit {r['threshold_m'] * 1e9:.2f} nm): scan at "
-              f"{words[r['speed_limit_bound']]} {r['speed_limit_m_s'] * 1e3:.3g} mm/s, accelerate at "
-              f"{words[r['acceleration_limit_bound']]} {r['acceleration_limit_m_s2']:.3g} m/s^2, wait "
-              f"{'> 300' if math.isnan(wait) else f'{wait * 1e3:.1f}'} ms after a 10 mm move at "
-              f"{args.move_accel:g} m/s^2")
-    return 0
+    return out, (run, vm, events)

@@ -9,7 +9,7 @@ import numpy as np
 
 from .figures import new_figure, save
 
-__all__ = ["settle_figure", "reversal_figure", "speed_figure"]
+__all__ = ["settle_figure", "reversal_figure", "speed_figure", "envelope_figure"]
 
 
 def settle_figure(result: dict, path) -> Path:
@@ -64,4 +64,27 @@ def speed_figure(result: dict, path) -> Path:
     ax.set_title(f"dynamic error, {result['mode']} mode, {result['frame']} frame")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
+    return save(fig, path)
+
+
+def envelope_figure(result: dict, path) -> Path:
+    """The envelope: the scans' cruise dynamic error against the speed and the moves' against the
+    acceleration (log-log), each table's limit (its fraction of the AM sigma) as a line."""
+    fig, (a1, a2) = new_figure(ncols=2, figsize=(10, 4.2))
+    a1.plot(np.array(result["speeds_m_s"]) * 1e3, np.maximum(result["scan_cruise_max_dynamic_error_m"], 1e-15), "o-")
+    a2.plot(result["accelerations_m_s2"], np.maximum(result["move_max_dynamic_error_m"], 1e-15), "o-")
+    for k, (table, r) in enumerate(result["tables"].items()):
+        for ax in (a1, a2):
+            ax.axhline(r["threshold_m"], color=f"C{k + 1}", ls="--",
+                       label=f"{table}: {result['fraction']:g} x AM sigma ({r['threshold_m'] * 1e9:.3g} nm)")
+    a1.set_xlabel("scan speed (mm/s)")
+    a2.set_xlabel("peak acceleration of the move (m/s^2)")
+    for ax in (a1, a2):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_ylabel("largest dynamic error (m)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    a1.set_title(f"scanning (cruise), {result['mode']} mode")
+    a2.set_title("moving (0.2 s sin^2 ramps)")
     return save(fig, path)

@@ -53,12 +53,19 @@ def test_speed_reports_the_dynamic_error_per_trajectory(capsys, tmp_path):
     assert mech["max_dynamic_error_m"][0] == pytest.approx(r["max_deflection_m"][1], abs=5e-8)
 
 
-def test_the_envelope_against_the_am_sigma(capsys):
+def test_the_envelope_against_the_am_sigma(capsys, tmp_path):
     """Mechanism mode (the encoders and the nominal frame: the deflection, whole): the limits are
     where the measured errors cross 10 % of the AM's smallest sigma; the moves' error grows
     with the acceleration as the quasi-static inertial deflection does (x10 for x10)."""
+    from rerun.chunk import RrdReader
+
+    png, rrd = tmp_path / "envelope.png", tmp_path / "envelope.rrd"
     out = _json(capsys, ["dynamics", "envelope", "--mode", "mechanism", "--speeds", "1", "10", "--accels", "0.001",
-                         "0.01", "--trajectories", "line", "--duration", "0.02", "--json"])
+                         "0.01", "--trajectories", "line", "--duration", "0.02", "--json", "--png", str(png),
+                         "--rrd", str(rrd)])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    summary = RrdReader(str(rrd)).store().summary()
+    assert all(e in summary for e in ("/vibration_x1000/legs", "/events"))
     state = NominalState.from_tips(G, kin.measuring_points(G))
     moves = np.array(out["move_max_dynamic_error_m"])
     assert 7.0 < moves[1] / moves[0] < 13.0

@@ -108,6 +108,7 @@ CASES = [
     ("dynamics-envelope-fraction", ["dynamics", "envelope", "--fraction", "0"], "--fraction"),
     ("dynamics-envelope-accels", ["dynamics", "envelope", "--accels", "0.1", "-1"], "--accels"),
     ("dynamics-envelope-move-accel", ["dynamics", "envelope", "--move-accel", "-1"], "--move-accel"),
+    ("dynamics-envelope-rrd-is-a-dir", ["dynamics", "envelope", "--rrd", str(REPO)], "--rrd"),
     ("dynamics-reversal-points", ["dynamics", "reversal", "--points", "31"], "--points"),
     ("dynamics-settle-png-dir-missing", ["dynamics", "settle", "--png", "/nonexistent/dir/x.png"], "--png"),
     ("dynamics-settle-rrd-is-a-dir", ["dynamics", "settle", "--rrd", str(REPO)], "--rrd"),
