@@ -1,5 +1,6 @@
 """Figures of ``tetracmm dynamics``: settle time against move length, reversal error per point,
-the natural frequencies (and their map over the 30 points)."""
+the natural frequencies (and their map over the 30 points), the dynamic error against the scan
+speed and the envelope."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from .figures import new_figure, save
 
-__all__ = ["settle_figure", "reversal_figure", "modes_figure"]
+__all__ = ["settle_figure", "reversal_figure", "modes_figure", "speed_figure", "envelope_figure"]
 
 
 def settle_figure(result: dict, path) -> Path:
@@ -55,7 +56,7 @@ def modes_figure(result: dict, path) -> Path:
     ax = axes[0] if has_map else axes
     twin = np.array(result["frequencies_hz"])
     frame = np.array(result["frame"]["frequencies_hz"])
-    ax.bar(np.arange(1, len(twin) + 1) - 0.2, twin, width=0.4, label="twin (servo-held rigid frame)")
+    ax.bar(np.arange(1, len(twin) + 1) - 0.2, twin, width=0.4, label=f"twin (servo-held {result.get('frame_setting', 'rigid')} frame)")
     ax.bar(np.arange(1, len(frame) + 1) + 0.2, frame, width=0.4, label="elastic frame (closed form, motors held)")
     ax.set_xlabel("mode")
     ax.set_ylabel("natural frequency (Hz)")
@@ -72,4 +73,47 @@ def modes_figure(result: dict, path) -> Path:
         ax.set_ylabel("first natural frequency (Hz)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
+    return save(fig, path)
+
+
+def speed_figure(result: dict, path) -> Path:
+    """The dynamic error (max and rms) and the frame's deflection against the scan speed, one
+    colour per trajectory (log-log)."""
+    fig, ax = new_figure(figsize=(6.4, 4.2))
+    v = np.array(result["speeds_m_s"]) * 1e3
+    for k, (name, r) in enumerate(result["trajectories"].items()):
+        c = f"C{k}"
+        ax.plot(v, np.maximum(r["max_dynamic_error_m"], 1e-15), "o-", color=c, label=f"{name}: max")
+        ax.plot(v, np.maximum(r["rms_dynamic_error_m"], 1e-15), "s--", color=c, alpha=0.6, label=f"{name}: rms")
+        ax.plot(v, r["max_deflection_m"], ":", color=c, alpha=0.6, label=f"{name}: frame deflection")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("scan speed (mm/s)")
+    ax.set_ylabel("m")
+    ax.set_title(f"dynamic error, {result['mode']} mode, {result['frame']} frame")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return save(fig, path)
+
+
+def envelope_figure(result: dict, path) -> Path:
+    """The envelope: the scans' cruise dynamic error against the speed and the moves' against the
+    acceleration (log-log), each table's limit (its fraction of the AM sigma) as a line."""
+    fig, (a1, a2) = new_figure(ncols=2, figsize=(10, 4.2))
+    a1.plot(np.array(result["speeds_m_s"]) * 1e3, np.maximum(result["scan_cruise_max_dynamic_error_m"], 1e-15), "o-")
+    a2.plot(result["accelerations_m_s2"], np.maximum(result["move_max_dynamic_error_m"], 1e-15), "o-")
+    for k, (table, r) in enumerate(result["tables"].items()):
+        for ax in (a1, a2):
+            ax.axhline(r["threshold_m"], color=f"C{k + 1}", ls="--",
+                       label=f"{table}: {result['fraction']:g} x AM sigma ({r['threshold_m'] * 1e9:.3g} nm)")
+    a1.set_xlabel("scan speed (mm/s)")
+    a2.set_xlabel("peak acceleration of the move (m/s^2)")
+    for ax in (a1, a2):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_ylabel("largest dynamic error (m)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    a1.set_title(f"scanning (cruise), {result['mode']} mode")
+    a2.set_title("moving (0.2 s sin^2 ramps)")
     return save(fig, path)

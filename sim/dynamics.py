@@ -14,6 +14,10 @@ simulation, bad qacc, too many constraints, ...) stops the run with
 :class:`~sim.exceptions.SimulationWarning`; warnings are checked every ``check_every`` steps and
 at the end. Laser noise (the ``ed`` random part) is added to each step's readings; the
 other random parts are per-measurement draws of quasi-static runs only.
+
+The elastic frame (``VirtualMachine(frame="elastic")``) runs from Python: its hinges' springs follow
+the runners (:class:`FrameSprings`, written before every step). :func:`dynamic_error` compares a
+run's estimate with the quasi-static machine's at the same motor positions.
 """
 
 from __future__ import annotations
@@ -30,7 +34,8 @@ from .machine import VirtualMachine
 from .trajectories import Trajectory
 
 __all__ = ["DynamicRun", "run_trajectory", "servo_commands", "static_load", "path_load", "LOAD_KNOTS", "WARNING_NAMES",
-           "TwinModes", "linear_modes", "settle_time", "reversal", "REVERSAL_RAMP", "mechanism_inertia"]
+           "TwinModes", "linear_modes", "FrameSprings", "DynamicError", "dynamic_error", "settle_time", "reversal",
+           "REVERSAL_RAMP", "mechanism_inertia"]
 
 
 def _warning_names():
@@ -59,6 +64,8 @@ class DynamicRun:
     body_pos : (n, nbody, 3) m, body_quat : (n, nbody, 4) (w, x, y, z), world frame
     wall_seconds : s           time spent stepping and recording
     settings : dict            integrator, timestep, solref, solimp, servo gains
+    qpos : (n, nq) or None     the state of every step (the steps from Python, e.g. the elastic
+                               frame's: its legs' shapes in the recording; None from a rollout)
     """
 
     trajectory: Trajectory
@@ -73,6 +80,7 @@ class DynamicRun:
     body_quat: np.ndarray
     wall_seconds: float
     settings: dict
+    qpos: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -122,10 +130,90 @@ def _settings_dict(model) -> dict:
     }
 
 
+class FrameSprings:
+    """The elastic frame's hinge springs following the runners during a dynamic run.
+
+    MuJoCo's joint springs have a constant stiffness; the legs' hinges must follow the free
+    length ``L = l_home + q_slide - h`` as the legs slide through their runners (:mod:`sim.elastic`).
+    :meth:`update` writes, from the state in ``data``, each hinge's ``jnt_stiffness = 3 EI / L``,
+    its spring reference ``c(L) g . b`` (the quasi-static solve's, :mod:`sim.equilibrium`), its
+    damping ``beta 3 EI / L`` (stiffness-proportional structural damping, ``beta = 2 zeta / w1``:
+    the machine file's ratio ``zeta`` on the closed-form frame's first mode at home,
+    :func:`errors.tripod_modes`; a mode at ``w`` gets ``zeta w / w1``), and on each runner slide
+    the spring energy's force ``-dU/dL = 1.5 EI / L^2 sum (theta - theta_ref)^2`` (the energy
+    ``1/2 k(L) (theta - theta_ref)^2`` is then the springs' potential: free motion conserves it),
+    into ``qfrc_applied``. It is called before every step (and every evaluation of the
+    linearisation): the realisation in the step loop (not MuJoCo's passive callback, global to
+    the process, nor a rollout, which cannot change the model between steps) keeps the run's
+    steps explicit and testable. ``L`` is the step's own; the reference's leg orientation is the
+    last kinematics' (the step before: its change in one step, ~ omega dt ~ 1e-7 rad, is far
+    below the reference's ~3e-6 rad).
+    """
+
+    def __init__(self, vm: VirtualMachine):
+        from errors import tripod_modes
+        from kinematics import home_pose
+
+        lay = vm._layout
+        el = lay.elastic
+        m = vm.model
+        self.el = el
+        legs = el.legs
+        self.ei, self.h, self.mu = legs.bending_stiffness, legs.hub_radius, legs.mass_per_length
+        self.a, self.b = legs.beam_part
+        self.l_home = np.asarray(lay.l_home, float)
+        self.slide_q = np.asarray(lay.slide_q)
+        self.slide_v = np.array([m.jnt_dofadr[m.joint(f"slide_{leg}").id] for leg in "abc"])
+        self.hinge_q = np.asarray(el.hinge_q)  # (3, 2)
+        self.hinge_v = el.hinge_f + lay.free.start  # (3, 2) DOF addresses
+        import mujoco
+
+        self.hinge_j = np.array([[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"bend_{leg}_{ax}")
+                                  for ax in ("x", "y")] for leg in "abc"])
+        self.leg_body = np.asarray(el.leg_body)
+        zeta = 0.0 if vm.settings is None else float(vm.settings.structural_damping)
+        w1 = 2.0 * np.pi * float(tripod_modes(legs.frame, home_pose(vm.geometry)).frequencies[0])
+        self.beta = 2.0 * zeta / w1
+
+    def update(self, m, d) -> None:
+        """Write the springs of the state in ``d`` into ``m`` (and the slides' force into ``d``)."""
+        from .equilibrium import _reference_numerator
+
+        q = d.qpos
+        L = self.l_home + q[self.slide_q] - self.h
+        k = 3.0 * self.ei / L
+        coef = np.array([self.mu * _reference_numerator(float(x), self.a, self.b) for x in L]) / (6.0 * self.ei * L)
+        g = m.opt.gravity
+        r = d.xmat[self.leg_body]  # (3, 9) row-major
+        gx = g[0] * r[:, 0] + g[1] * r[:, 3] + g[2] * r[:, 6]  # g . R e_x
+        gy = g[0] * r[:, 1] + g[1] * r[:, 4] + g[2] * r[:, 7]  # g . R e_y
+        ref = np.stack([-coef * gy, coef * gx], axis=1)  # b_x = -R e_y, b_y = R e_x
+        m.jnt_stiffness[self.hinge_j] = k[:, None]
+        m.qpos_spring[self.hinge_q] = ref
+        m.dof_damping[self.hinge_v] = self.beta * k[:, None]
+        dev = q[self.hinge_q] - ref
+        d.qfrc_applied[self.slide_v] = 1.5 * self.ei / (L * L) * np.sum(dev * dev, axis=1)
+
+
+def _springs(vm):
+    """The :class:`FrameSprings` of an elastic machine (None: the rigid frame), set to its state."""
+    import mujoco
+
+    if vm._layout.elastic is None:
+        return None
+    springs = vm.__dict__.get("_frame_springs")
+    if springs is None:  # one per machine (its settings and model are fixed)
+        springs = vm.__dict__["_frame_springs"] = FrameSprings(vm)
+    mujoco.mj_kinematics(vm.model, vm.data)
+    springs.update(vm.model, vm.data)
+    return springs
+
+
 def static_load(vm: VirtualMachine) -> np.ndarray:
     """The force (3,) N each motor slide must apply to hold ``vm``'s current state at rest:
     gravity (and the passive forces) on the free DOFs balanced by the loops' constraint forces
-    ``J_free^T f = bias - passive``, the rest carried by the motors (and their backlash DOFs):
+    ``J_free^T f = bias - passive`` (least squares: on the elastic frame, whose springs are set to
+    the state first, the free DOFs outnumber the loops' rows), the rest carried by the motors (and their backlash DOFs):
     ``tau = (bias - passive - J^T f)`` on the held DOFs. The state must be on the loops (a
     quasi-static projection)."""
     import mujoco
@@ -133,6 +221,7 @@ def static_load(vm: VirtualMachine) -> np.ndarray:
     m, d = vm.model, vm.data
     saved = d.qvel.copy()
     d.qvel[:] = 0.0
+    _springs(vm)
     mujoco.mj_forward(m, d)
     lay = vm._layout
     jac = np.zeros((d.nefc, m.nv))
@@ -142,7 +231,8 @@ def static_load(vm: VirtualMachine) -> np.ndarray:
         jac = d.efc_J.reshape(d.nefc, m.nv).copy()
     j = jac[:9]
     load = d.qfrc_bias - d.qfrc_passive
-    f = np.linalg.solve(j[:, lay.free].T, load[lay.free])
+    # the elastic frame: more free DOFs than loop rows, the balance consistent at its equilibrium
+    f = np.linalg.lstsq(j[:, lay.free].T, load[lay.free], rcond=None)[0]
     held = load - j.T @ f
     tau = np.array([held[m.joint(f"motor_{l}").dofadr[0]] for l in "abc"])
     for i, (_, v, _) in vm._backlash.items():
@@ -224,7 +314,8 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     model with sensors for every body's pose and both ends of every loop, :attr:`VirtualMachine.recorder`),
     which records the state and the sensors of every step. With RK4 (whose ``mj_step`` leaves
     its last stage in the data) or ``loop=True`` the steps run from Python, one ``mj_step``
-    at a time. A MuJoCo warning during a rollout is located by running the steps from Python
+    at a time; so do the elastic frame's (:class:`FrameSprings`: its hinges' springs follow the
+    runners, written before every step). A MuJoCo warning during a rollout is located by running the steps from Python
     again (they are deterministic): the run stops at it either way.
 
     Parameters
@@ -254,12 +345,14 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     d.qvel[:] = 0.0
     d.qacc_warmstart[:] = 0.0
     d.time = 0.0
+    springs = _springs(vm)
     rk4 = m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     t0 = time.perf_counter()
-    rec = None if (rk4 or loop) else _rollout(vm, ctrl, progress)
+    rec = None if (rk4 or loop or springs is not None) else _rollout(vm, ctrl, progress)
     if rec is None:
-        rec = _python_steps(vm, ctrl, rk4, check_every, progress)
-    enc, las, tip, res, bpos, bquat = rec
+        rec = _python_steps(vm, ctrl, rk4, check_every, progress, springs)
+    enc, las, tip, res, bpos, bquat = rec[:6]
+    qpos = rec[6] if len(rec) > 6 else None
     wall = time.perf_counter() - t0
     if progress is not None:
         progress(n, n)
@@ -274,7 +367,7 @@ def run_trajectory(vm: VirtualMachine, trajectory: Trajectory, *, noise: bool = 
     return DynamicRun(trajectory=trajectory, times=trajectory.times.copy(), motors=trajectory.motors,
                       encoders=vm.encoders_from_slides(enc), lasers=las, tip_true=tip,
                       residual=res.max(axis=1) if res.size else np.zeros(n), body_names=names,
-                      body_pos=bpos, body_quat=bquat, wall_seconds=wall, settings=_settings_dict(m))
+                      body_pos=bpos, body_quat=bquat, wall_seconds=wall, settings=_settings_dict(m), qpos=qpos)
 
 
 def _rollout(vm, ctrl, progress):
@@ -316,8 +409,9 @@ def _rollout(vm, ctrl, progress):
     return enc, las, tip, res, bpos, bquat
 
 
-def _python_steps(vm, ctrl, rk4, check_every, progress):
-    """The steps from Python, reading the data after each ``mj_step`` (before it with RK4)."""
+def _python_steps(vm, ctrl, rk4, check_every, progress, springs=None):
+    """The steps from Python, reading the data after each ``mj_step`` (before it with RK4);
+    ``springs`` (:class:`FrameSprings`) written before each step."""
     import mujoco
 
     m, d = vm.model, vm.data
@@ -328,13 +422,19 @@ def _python_steps(vm, ctrl, rk4, check_every, progress):
     eq_rows = 3 * int(sum(m.eq_type == mujoco.mjtEq.mjEQ_CONNECT))
     res = np.empty((n, eq_rows // 3))
     bpos, bquat = np.empty((n, nb, 3)), np.empty((n, nb, 4))
+    qpos = np.empty((n, m.nq))
     sd, sl, st = vm._enc, vm._las, vm._tip_sensor
     every = max(1, n // 100)
     for k in range(n):
         d.ctrl[:] = ctrl[k]
+        qpos[k] = d.qpos
         if rk4:  # RK4 leaves its last stage in data: evaluate step k first
             mujoco.mj_forward(m, d)
-        else:  # mj_step evaluates step k, then integrates: read after it
+            if springs is not None:
+                springs.update(m, d)
+        else:
+            if springs is not None:
+                springs.update(m, d)  # mj_step evaluates step k, then integrates: read after it
             mujoco.mj_step(m, d)
         s = d.sensordata
         enc[k], las[k], tip[k] = s[sd], s[sl], s[st:st + 3]
@@ -347,7 +447,7 @@ def _python_steps(vm, ctrl, rk4, check_every, progress):
         if progress is not None and k % every == 0:
             progress(k, n)
     _check_warnings(d, seen, n, d.time)
-    return enc, las, tip, res, bpos, bquat
+    return enc, las, tip, res, bpos, bquat, qpos
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -400,12 +500,16 @@ def linear_modes(vm: VirtualMachine, motors, *, eps: float = 1e-7) -> TwinModes:
     # the machine sliding freely (viscous friction kept); the model's friction is restored after
     friction = m.dof_frictionloss.copy()
     m.dof_frictionloss[:] = 0.0
+    springs = _springs(vm)  # the elastic frame: the hinges' springs follow the state (FrameSprings)
 
     def acc(dq, dv):
         q = q0.copy()
         mujoco.mj_integratePos(m, q, dq, 1.0)
         d.qpos[:] = q
         d.qvel[:] = dv
+        if springs is not None:
+            mujoco.mj_kinematics(m, d)
+            springs.update(m, d)
         mujoco.mj_forward(m, d)
         return d.qacc.copy()
 
@@ -569,3 +673,73 @@ def reversal(vm: VirtualMachine, point, direction, distance: float, *, speed: fl
         stop.append(run.tip_true[len(tr.times) - int(round(dwell / dt)) - 1])
         rest.append(run.tip_true[-1])
     return stop[0] - stop[1], rest[0] - rest[1]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DynamicError:
+    """A run's tip error at samples of it, and its dynamic part (SI; one row per sample).
+
+    index : (k,) int            the run's samples
+    times : (k,) s
+    error : (k, 3) m            the machine's estimate (``mode``, the nominal geometry) minus the true tip
+    quasi_static_error : (k, 3) m   the same at rest at the same motor positions (the encoders' readings)
+    dynamic : (k, 3) m          ``error - quasi_static_error - rest_offset``: what the motion adds
+                                to the error
+    deflection : (k, 3) m       the true tip minus the quasi-static true tip: the frame's dynamic
+                                deflection (``dynamic + deflection`` is the estimate's own change)
+    rest_offset : (3,) m        ``error - quasi_static_error`` at the last sample before the command
+                                moves (at rest, after the run's initial hold):
+                                the soft loops' static violation under the machine's weight (the
+                                dynamic twin's readings differ from the exact projection's by it,
+                                ~2.6e-10 m in encoder mode), not a dynamic error
+    mode : str
+    """
+
+    index: np.ndarray
+    times: np.ndarray
+    error: np.ndarray
+    quasi_static_error: np.ndarray
+    dynamic: np.ndarray
+    deflection: np.ndarray
+    rest_offset: np.ndarray
+    mode: str
+
+    def summary(self) -> dict:
+        n = np.linalg.norm(self.dynamic, axis=-1)
+        e = np.linalg.norm(self.error, axis=-1)
+        return {"max_dynamic_error_m": float(n.max()), "rms_dynamic_error_m": float(np.sqrt(np.mean(n * n))),
+                "max_tip_error_m": float(e.max()), "rms_tip_error_m": float(np.sqrt(np.mean(e * e))),
+                "max_deflection_m": float(np.linalg.norm(self.deflection, axis=-1).max())}
+
+
+def dynamic_error(vm: VirtualMachine, run: DynamicRun, *, mode: str = "encoder", index=None,
+                  samples: int = 200, covariance=None) -> DynamicError:
+    """The tip error of ``run``'s estimate (``mode``, ``vm.geometry`` nominal) against the truth
+    and its dynamic part: the error minus that of the quasi-static machine (``vm.measure``, no
+    random parts) at the motor positions the encoders read at the same samples. The samples:
+    ``index`` (ints into the run), default ``samples`` evenly from the last sample before the
+    command moves (the soft loops have settled in the run's hold) to the end; that sample before
+    the command moves (at rest) is evaluated too, its difference is the rest offset taken off (a run
+    without a hold: its first sample, offset 0). Moves ``vm``."""
+    g = vm.geometry
+    moved = np.flatnonzero(np.any(run.motors != run.motors[0], axis=1))
+    rest = max(int(moved[0]) - 1, 0) if moved.size else run.steps - 1
+    start = rest if moved.size else 0
+    idx = (np.unique(np.linspace(start, run.steps - 1, min(int(samples), run.steps - start)).astype(int))
+           if index is None else np.asarray(index, int))
+    if idx.ndim != 1 or idx.size == 0 or idx.min() < 0 or idx.max() >= run.steps:
+        raise SimInputError(f"index must be sample numbers in 0 .. {run.steps - 1}")
+    idx = np.concatenate([[rest], idx])
+    moving = measure(g, run.encoders[idx], lengths_from_lasers(g, run.lasers[idx]), mode=mode,
+                     covariance=covariance, strict=False).tip
+    vm.reset()
+    qs = vm.measure(run.encoders[idx], random=False, approach=1)
+    still = qs.estimate(g, mode).tip if covariance is None else measure(
+        g, qs.encoders, lengths_from_lasers(g, qs.lasers), mode=mode, covariance=covariance).tip
+    err = moving - run.tip_true[idx]
+    qerr = still - qs.tip_true
+    offset = err[0] - qerr[0]
+    k = slice(1, None)
+    return DynamicError(index=idx[k], times=run.times[idx[k]], error=err[k], quasi_static_error=qerr[k],
+                        dynamic=err[k] - qerr[k] - offset, deflection=(run.tip_true[idx] - qs.tip_true)[k],
+                        rest_offset=offset, mode=mode)

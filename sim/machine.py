@@ -146,7 +146,8 @@ def apply_settings(model, settings: ModelSettings) -> None:
         raise SimInputError(f"integrator must be one of {sorted(INTEGRATORS)}, got {settings.integrator!r}")
     if not settings.timestep > 0:
         raise SimInputError(f"timestep must be > 0, got {settings.timestep}")
-    for name in ("runner_frictionloss", "runner_damping", "servo_mass", "frame_frictionloss", "frame_damping"):
+    for name in ("runner_frictionloss", "runner_damping", "servo_mass", "frame_frictionloss", "frame_damping",
+                 "structural_damping"):
         v = getattr(settings, name)
         if not (np.isfinite(v) and v >= 0):
             raise SimInputError(f"{name} must be >= 0, got {v}")
@@ -201,8 +202,8 @@ class VirtualMachine:
         The rigid frame (the legs welded to the hub: the geometric model's machine, whose
         quasi-static truth is the loop closure) or the physical machine's elastic frame (the legs
         on their hinges, :mod:`sim.elastic`: the truth is the static equilibrium under gravity and
-        a tip force, :mod:`sim.equilibrium`). Dynamic runs need the rigid frame (the elastic
-        frame's dynamics are issue 11's).
+        a tip force, :mod:`sim.equilibrium`). Dynamic runs take either (the elastic frame's
+        springs follow the runners step by step, :class:`sim.dynamics.FrameSprings`).
     bearings : bool, optional
         The elastic frame's bearing slides (runner block and spherical joint in series, the
         machine file's stiffness); None: as the machine file's ``bearings.enabled`` says.
