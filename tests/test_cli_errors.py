@@ -108,8 +108,9 @@ CASES = [
     ("dynamics-speed-negative", ["dynamics", "speed", "--speeds", "1", "-1"], "--speeds"),
     ("dynamics-speed-accel", ["dynamics", "speed", "--accel", "-0.5"], "--accel"),
     ("dynamics-speed-outside", ["dynamics", "speed", "--speeds", "100", "--duration", "2"], "outside stroke"),
+    # which warning MuJoCo raises first (mjWARN_BADQACC, mjWARN_INERTIA, ...) depends on its solver's settings
     ("dynamics-speed-unstable", ["dynamics", "speed", "--speeds", "1", "--trajectories", "line", "--duration", "0.05",
-                                 "--timestep", "0.002"], "mjWARN_BAD"),
+                                 "--timestep", "0.002"], "run stopped"),
     ("dynamics-speed-png-dir-missing", ["dynamics", "speed", "--png", "/nonexistent/dir/x.png"], "--png"),
     ("dynamics-speed-frame", ["dynamics", "speed", "--frame", "soft"], "--frame"),
     ("dynamics-envelope-fraction", ["dynamics", "envelope", "--fraction", "0"], "--fraction"),
