@@ -5,6 +5,8 @@
   (:func:`kinematics._kernels.tip_from_pivots`), then the point's statistics while its
   deviations are still in cache; the (M, n, 3) deviations never exist as one array.
 - :func:`block_stats`: the same statistics of deviations computed elsewhere (paper mode).
+- :func:`normal_rows`: the block's normal draws (:mod:`errors._normal`: a counter-based
+  stream, so the parallel chunks give the numpy reference's bits on any number of threads).
 
 The statistics repeat the numpy reference (:func:`errors.montecarlo._block_stats`):
 sums over the trials in trial order (as numpy's reduction over axis 0), two passes
@@ -27,7 +29,9 @@ import numpy as np
 from kinematics import jit
 from kinematics._kernels import tip_from_pivots
 
-__all__ = ["mc_encoder_block", "block_stats", "work_size", "threads", "one_point_chunks"]
+from ._normal import GAMMA, SLOW_WORDS, ZIGGURAT_R
+
+__all__ = ["mc_encoder_block", "block_stats", "normal_rows", "work_size", "threads", "one_point_chunks"]
 
 _OPTS = dict(cache=True, error_model="numpy", fastmath=False)
 
@@ -345,6 +349,84 @@ def mc_encoder_block(dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_probe, par
                      kq, inside)
 
 
-# every cached function here: a helper's cache holds the machine code it inlined too
+# ---- the normal draws (errors._normal) ------------------------------------------------------
+_G = np.uint64(GAMMA)
+_M1, _M2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
+_S8, _S9, _S11, _S27, _S30, _S31 = (np.uint64(v) for v in (8, 9, 11, 27, 30, 31))
+_ONE, _BYTE, _MASK52 = np.uint64(1), np.uint64(0xFF), np.uint64(0x000FFFFFFFFFFFFF)
+_SLOW = np.uint64(SLOW_WORDS)
+_TWO53 = 1.0 / 9007199254740992.0
+#: trials per parallel chunk of a row (any fixed value gives the same numbers: counter-based)
+NORMAL_CHUNK = 2048
+
+
+@nb.njit(inline="always", **_OPTS)
+def _mix(z):
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@nb.njit(**_OPTS)
+def _slow_normal(w, j, k2, ki, wi, fi):
+    """errors._normal.one_normal of a rejected word w of element j (its further words from k2)."""
+    a = np.uint64(0)
+    base = j * _SLOW
+    while True:
+        idx = np.intp(w & _BYTE)
+        rabs = (w >> _S9) & _MASK52
+        x = np.float64(rabs) * wi[idx]
+        if (w >> _S8) & _ONE:
+            x = -x
+        if rabs < ki[idx]:
+            return x
+        if idx == 0:
+            while True:
+                u1 = np.float64(_mix(k2 + (base + a) * _G) >> _S11) * _TWO53
+                a += _ONE
+                u2 = np.float64(_mix(k2 + (base + a) * _G) >> _S11) * _TWO53
+                a += _ONE
+                xx = -math.log1p(-u1) / ZIGGURAT_R
+                yy = -math.log1p(-u2)
+                if yy + yy > xx * xx:
+                    return -(ZIGGURAT_R + xx) if (rabs >> _S8) & _ONE else ZIGGURAT_R + xx
+        u = np.float64(_mix(k2 + (base + a) * _G) >> _S11) * _TWO53
+        a += _ONE
+        if (fi[idx - 1] - fi[idx]) * u + fi[idx] < math.exp(-0.5 * x * x):
+            return x
+        w = _mix(k2 + (base + a) * _G)
+        a += _ONE
+
+
+@nb.njit(parallel=True, **_OPTS)
+def normal_rows(k1, k2, rows, sigma, out, ki, wi, fi):
+    """out[rows[r], t] = sigma[r] * z_j, z_j the N(0, 1) draw of element j = r m + t of the block
+    with keys k1, k2 (uint64), m = out.shape[1]; the ziggurat tables ki, wi, fi
+    (:func:`errors._normal.tables`). Parallel over fixed chunks of NORMAL_CHUNK trials."""
+    m = out.shape[1]
+    nch = (m + NORMAL_CHUNK - 1) // NORMAL_CHUNK
+    for c in nb.prange(rows.shape[0] * nch):
+        r = c // nch
+        t0 = (c - r * nch) * NORMAL_CHUNK
+        t1 = min(t0 + NORMAL_CHUNK, m)
+        o = out[rows[r]]
+        s = sigma[r]
+        base = np.uint64(r) * np.uint64(m)
+        for t in range(t0, t1):
+            j = base + np.uint64(t)
+            w = _mix(k1 + j * _G)
+            idx = np.intp(w & _BYTE)
+            rabs = (w >> _S9) & _MASK52
+            x = np.float64(rabs) * wi[idx]
+            if (w >> _S8) & _ONE:
+                x = -x
+            if rabs >= ki[idx]:
+                x = _slow_normal(w, j, k2, ki, wi, fi)
+            o[t] = x * s
+
+
+# every cached function here: a helper's cache holds the machine code it inlined too (and the
+# constants frozen from errors/_normal.py)
 jit.refresh_stale_cache(__name__, [f for f in list(globals().values())
-                                   if hasattr(f, "_cache") and getattr(f, "__module__", None) == __name__])
+                                   if hasattr(f, "_cache") and getattr(f, "__module__", None) == __name__],
+                        sources=(*jit.KERNEL_SOURCES, "errors/_normal.py"))

@@ -24,6 +24,10 @@ covariance; the interval ends and k_p are the means of the block values (storing
 trial of a 10^6-trial run would take 10^6 x 3 x n floats; the block mean is the S1 §7.9.4
 estimate of the same quantity, with the 2 s <= delta accuracy just checked).
 
+Normal inputs are drawn from the counter-based stream of :mod:`errors._normal` (two keys per
+block from the caller's generator; every draw a function of its row and trial only): the same
+numbers in numpy and in the compiled kernel, on any number of threads. Uniform inputs are numpy's.
+
 A block runs in numpy (:func:`_evaluate`, :func:`_block_stats`: the reference) or, when
 :mod:`kinematics.jit` says the run is large enough, in the numba kernels of
 :mod:`errors._kernels_mc`: the same random numbers in the same order, the same statistics
@@ -45,6 +49,7 @@ from kinematics import check_memory, draw_errors, inv3, jit
 from .analytic import chi2_quantile, coverage_factor, mahalanobis2, normal_pdf, normal_quantile
 from .exceptions import InputError
 from .model import NominalState, _check_mode, measured_tip
+from . import _normal
 from .components import fold_components
 from .parameters import INDEX, InputModel
 
@@ -135,21 +140,56 @@ def _check(state, inputs, rng, trials, p):
     return state if state.shape else state[None]
 
 
-def _probe(inputs, rng, m):
-    """The probe ball's offsets (m, 1, 3): one per trial, as the other inputs (None when off)."""
+def _draws(inputs, rng, m):
+    """One block's inputs: the deviations dxt (N, m) (parameters first, the others 0) and the
+    probe ball's offsets (3, m) (None when off): one realisation per trial, shared by all points.
+
+    Normal inputs draw from the counter-based stream of :mod:`errors._normal` (keys from
+    ``rng``): the compiled kernel when :mod:`kinematics.jit` has loaded it, else the numpy
+    reference, the same numbers either way and for any number of threads; only the active
+    parameters (and the probe) draw, each row sigma times its N(0, 1) row (correlated inputs:
+    the covariance's factor times the rows). Uniform inputs draw from ``rng`` itself
+    (:meth:`InputModel.draw`, numpy's uniforms cost about a copy).
+    """
+    n_par = len(inputs.epsilon)
+    if inputs.distribution != "normal":  # the inputs first, then the probe (one stream)
+        dxt = np.ascontiguousarray(inputs.draw(rng, (m,)).T)
+        return dxt, _probe_uniform(inputs, rng, m)
+    active = np.flatnonzero(inputs.epsilon > 0)
+    probe_on = inputs.probe_epsilon > 0
+    rows = np.concatenate([active, np.arange(n_par, n_par + 3 * probe_on)]).astype(np.int64)
+    out = np.zeros((n_par + 3, m))
+    if rows.size:
+        corr = not inputs._uncorrelated
+        sig = np.concatenate([np.ones(active.size) if corr else inputs.sigma[active],
+                              np.full(3 * probe_on, float(inputs.probe_sigma))])
+        keys = _normal.block_keys(rng)
+        if jit.loaded() and jit.use(rows.size * m, _BREAK_EVEN_MC):
+            kern = jit.kernels("errors._kernels_mc")
+            kern.normal_rows(np.uint64(keys[0]), np.uint64(keys[1]), rows, sig, out, *_normal.tables())
+        else:
+            out[rows] = _normal.normal_rows(keys, rows.size, m) * sig[:, None]
+        if corr and active.size:
+            c = inputs.covariance[np.ix_(active, active)]
+            w, q = np.linalg.eigh(c)
+            out[active] = (q * np.sqrt(np.clip(w, 0.0, None))) @ out[active]  # c = F F^T (PSD-safe)
+    return out[:n_par], (out[n_par:] if probe_on else None)
+
+
+def _probe_uniform(inputs, rng, m):
+    """The probe ball's uniform offsets (3, m) (None when off)."""
     if not inputs.probe_epsilon > 0:
         return None
-    return draw_errors(rng, inputs.probe_sigma, inputs.distribution, (m, 1, 3))
+    return np.ascontiguousarray(draw_errors(rng, inputs.probe_sigma, inputs.distribution, (m, 3)).T)
 
 
 def _evaluate(state, inputs, rng, m, mode, reference):
     """Deviations from the nominal tip, (m, n, 3), and ok (m, n)."""
-    dx = inputs.draw(rng, (m,))[:, None, :]
-    tip, ok = measured_tip(state, dx, mode=mode, reference=reference, inputs=inputs)
+    dxt, probe = _draws(inputs, rng, m)
+    tip, ok = measured_tip(state, dxt.T[:, None, :], mode=mode, reference=reference, inputs=inputs)
     dev = tip - state.tip
-    probe = _probe(inputs, rng, m)
     if probe is not None:
-        dev = dev + probe
+        dev = dev + probe.T[:, None, :]
     return dev, ok
 
 
@@ -171,13 +211,14 @@ def _block(state, inputs, rng, m, mode, reference, p, am_cov):
     out = (np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)),
            np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
     if mode == "encoder" and not np.any(inputs.epsilon[INDEX.thermal]):  # the kernel: no thermal terms
-        dxt = np.ascontiguousarray(fold_components(state.geometry, inputs.draw(rng, (m,))).T, dtype=float)  # (N, m)
-        probe = _probe(inputs, rng, m)
+        dxt, probe = _draws(inputs, rng, m)
+        if np.any(inputs.epsilon[INDEX.components]):
+            dxt = np.ascontiguousarray(fold_components(state.geometry, dxt.T).T)
         with kern.one_point_chunks():
             kern.mc_encoder_block(dxt, *_ROWS, np.ascontiguousarray(state.pivots.reshape(n, 9)),
                                   np.ascontiguousarray(state.lengths.reshape(n, 3)),
                                   np.ascontiguousarray(state.tip.reshape(n, 3)),
-                                  np.zeros((3, 1)) if probe is None else np.ascontiguousarray(probe[:, 0].T),
+                                  np.zeros((3, 1)) if probe is None else probe,
                                   probe is not None, par, ci_am, has_am, work, okw, *out)
     else:
         dev, ok = _evaluate(state, inputs, rng, m, mode, reference)
