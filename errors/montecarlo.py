@@ -158,7 +158,7 @@ def _draws(inputs, rng, m):
     active = np.flatnonzero(inputs.epsilon > 0)
     probe_on = inputs.probe_epsilon > 0
     rows = np.concatenate([active, np.arange(n_par, n_par + 3 * probe_on)]).astype(np.int64)
-    out = np.zeros((n_par + 3, m))
+    out = _draw_buffer(n_par + 3, m, rows)
     if rows.size:
         corr = not inputs._uncorrelated
         sig = np.concatenate([np.ones(active.size) if corr else inputs.sigma[active],
@@ -174,6 +174,23 @@ def _draws(inputs, rng, m):
             w, q = np.linalg.eigh(c)
             out[active] = (q * np.sqrt(np.clip(w, 0.0, None))) @ out[active]  # c = F F^T (PSD-safe)
     return out[:n_par], (out[n_par:] if probe_on else None)
+
+
+def _draw_buffer(rows_total, m, rows):
+    """A (rows_total, m) block, zero but in ``rows`` (which the caller overwrites): kept per
+    Python thread and shape, the rows written last time zeroed again (fresh pages would cost a
+    page fault each, as much as the draws). Valid until the thread's next block."""
+    key = (rows_total, m)
+    if getattr(_DRAWN, "key", None) != key:
+        _DRAWN.key, _DRAWN.buf, _DRAWN.rows = key, np.zeros(key), np.zeros(0, np.int64)
+    stale = np.setdiff1d(_DRAWN.rows, rows)
+    if stale.size:
+        _DRAWN.buf[stale] = 0.0
+    _DRAWN.rows = rows
+    return _DRAWN.buf
+
+
+_DRAWN = threading.local()
 
 
 def _probe_uniform(inputs, rng, m):
