@@ -11,6 +11,7 @@ coordinates). Both are batched and exact to rounding (about 1e-16 m).
 from __future__ import annotations
 
 import dataclasses
+import math
 import weakref
 
 import numpy as np
@@ -18,7 +19,7 @@ import numpy as np
 from .exceptions import InputError, OutOfWorkspace, SingularConfiguration
 from .geometry import PAIRS, Geometry
 from .linalg import det3, inv3, solve3
-from .trilateration import trilaterate, trilateration_jacobians
+from .trilateration import COLLINEAR_TOLERANCE, trilaterate, trilateration_jacobians
 
 __all__ = ["Pose", "forward", "inverse", "motor_jacobian", "singular_margin", "limit_violations",
            "home_pose", "home_leg_directions"]
@@ -239,30 +240,9 @@ def singular_margin(geometry: Geometry, pose: Pose) -> np.ndarray:
     return det3(motor_jacobian(geometry, pose)) / det3(home)
 
 
-def inverse(geometry: Geometry, tip, *, initial=None, strict: bool = True, check_limits: bool = True):
-    """Mechanism inverse kinematics: probe tip -> motor coordinates.
-
-    Damped Newton's method on ``forward(z).tip = tip`` with the analytic
-    :func:`motor_jacobian`, started at home (or at ``initial``), with a per-point trust
-    radius on the motor step, so it follows the branch of configurations connected to home.
-
-    Parameters
-    ----------
-    tip : (..., 3) m
-    initial : (..., 3) m, optional
-        Start for the motor coordinates (e.g. the solution at a neighbouring point).
-    strict : bool
-        True: return ``motors`` (..., 3) m, raising :class:`OutOfWorkspace` (``limit`` names
-        the violated limit; ``unreachable`` where no configuration exists). False: return
-        ``(motors, ok)`` with NaN rows where no configuration was found; limits are not
-        checked (use :func:`limit_violations` on ``forward(geometry, motors, strict=False)``).
-    """
-    x = _as_points(tip, "tip")
-    batch = x.shape[:-1]
-    xf = x.reshape(-1, 3)
+def _inverse_batch(geometry, xf, z):
+    """inverse()'s damped Newton on (n, 3) tips from (n, 3) starts: (z, err)."""
     n = len(xf)
-    z = np.zeros((n, 3)) if initial is None else np.broadcast_to(
-        _as_points(initial, "initial"), x.shape).reshape(-1, 3).copy()
     pose = forward(geometry, z, strict=False, check_limits=False)
     cur_tip, cur_piv, cur_len = pose.tip.copy(), pose.pivots.copy(), pose.lengths.copy()
     err = np.linalg.norm(cur_tip - xf, axis=-1)
@@ -288,6 +268,43 @@ def inverse(geometry: Geometry, tip, *, initial=None, strict: bool = True, check
         radius[active] = np.where(better, np.minimum(2.0 * radius[active], _TRUST_MAX),
                                   0.25 * radius[active])
         active = active[(err[active] > _TIP_TOL) & (radius[active] > 1e-12)]
+    return z, err
+
+
+def inverse(geometry: Geometry, tip, *, initial=None, strict: bool = True, check_limits: bool = True):
+    """Mechanism inverse kinematics: probe tip -> motor coordinates.
+
+    Damped Newton's method on ``forward(z).tip = tip`` with the analytic
+    :func:`motor_jacobian`, started at home (or at ``initial``), with a per-point trust
+    radius on the motor step, so it follows the branch of configurations connected to home.
+
+    Parameters
+    ----------
+    tip : (..., 3) m
+    initial : (..., 3) m, optional
+        Start for the motor coordinates (e.g. the solution at a neighbouring point).
+    strict : bool
+        True: return ``motors`` (..., 3) m, raising :class:`OutOfWorkspace` (``limit`` names
+        the violated limit; ``unreachable`` where no configuration exists). False: return
+        ``(motors, ok)`` with NaN rows where no configuration was found; limits are not
+        checked (use :func:`limit_violations` on ``forward(geometry, motors, strict=False)``).
+    """
+    x = _as_points(tip, "tip")
+    batch = x.shape[:-1]
+    xf = x.reshape(-1, 3)
+    n = len(xf)
+    z = np.zeros((n, 3)) if initial is None else np.broadcast_to(
+        _as_points(initial, "initial"), x.shape).reshape(-1, 3).copy()
+    one = None
+    if n == 1:  # one point: the same operations without numpy's per-call cost (below)
+        try:
+            one = _inverse_1(geometry, xf[0].tolist(), z[0].tolist())
+        except (_Exceptional, ValueError, ZeroDivisionError, OverflowError):
+            one = None
+    if one is not None:
+        z, err = np.array([one[0]]), np.array([one[1]])
+    else:
+        z, err = _inverse_batch(geometry, xf, z)
     ok = err <= _TIP_ACCEPT
     z[~ok] = np.nan
     z = z.reshape(batch + (3,))
@@ -300,3 +317,156 @@ def inverse(geometry: Geometry, tip, *, initial=None, strict: bool = True, check
     if check_limits:
         _raise_first_violation(geometry, forward(geometry, z, strict=False, check_limits=False))
     return z
+
+
+# ---- one point: the same operations in plain Python ---------------------------------------------
+# A single point's inverse (the probe's approach, one commanded centre at a time) costs numpy's
+# per-call overhead several hundred times; these functions repeat the batched code's operations
+# in the same order on Python floats (IEEE double, as numpy's element-wise loops), and leave to
+# numpy the two operations whose summation it orders its own way (``einsum``, ``matmul``), so
+# the result is the batched path's to the bit (tests/test_kinematics_mechanism.py). Anything
+# exceptional (a zero determinant, a NaN start) goes back to the batched path.
+class _Exceptional(Exception):
+    pass
+
+
+_SCALAR_CACHE: "weakref.WeakKeyDictionary[Geometry, tuple]" = weakref.WeakKeyDictionary()
+_PI, _PJ = tuple(int(v) for v in _I), tuple(int(v) for v in _J)
+
+
+def _scalar_constants(geometry):
+    c = _SCALAR_CACHE.get(geometry)
+    if c is None:
+        binv = np.linalg.inv(geometry.leg_directions.T)
+        c = (geometry.pivot_home.tolist(), geometry.motor_direction.tolist(), _pair_cos(geometry).tolist(),
+             [float(binv[k, 2]) for k in range(3)], np.asarray(geometry.motor_direction, dtype=float))
+        _SCALAR_CACHE[geometry] = c
+    return c
+
+
+def _inv3_1(m):
+    """kinematics.linalg.inv3 of one matrix (nested lists), the same operations."""
+    (a, b, c), (d, e, f), (g, h, i) = m
+    adj = [e * i - f * h, c * h - b * i, b * f - c * e,
+           f * g - d * i, a * i - c * g, c * d - a * f,
+           d * h - e * g, b * g - a * h, a * e - b * d]
+    det = a * adj[0] + b * adj[3] + c * adj[6]
+    if det == 0.0 or det != det:
+        raise _Exceptional
+    return np.array(adj).reshape(3, 3) / det
+
+
+def _solve3_1(m, b):
+    return np.einsum("...ij,...j->...i", _inv3_1(m)[None], np.array(b)[None])[0].tolist()
+
+
+def _forward_1(const, z):
+    """(tip, pivots, lengths, ok) of forward() at one motor vector z (3 floats)."""
+    ph, md, cos, bcol, _ = const
+    p = [[ph[i][j] + z[i] * md[i][j] for j in range(3)] for i in range(3)]
+    d2 = []
+    for k in range(3):
+        pi, pj = p[_PI[k]], p[_PJ[k]]
+        dx, dy, dz = pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]
+        d2.append(dx * dx + dy * dy + dz * dz)
+    iso = [math.sqrt(d2[k] / (2.0 * (1.0 - cos[k]))) for k in range(3)]
+    l = [0.5 * (iso[0] + iso[2]), 0.5 * (iso[1] + iso[0]), 0.5 * (iso[2] + iso[1])]
+    converged = False
+    for _ in range(_MAX_ITER):
+        r, jac = [], [[0.0] * 3 for _ in range(3)]
+        for k in range(3):
+            li, lj = l[_PI[k]], l[_PJ[k]]
+            r.append(li * li + lj * lj - 2.0 * cos[k] * li * lj - d2[k])
+            jac[k][_PI[k]] = 2.0 * (li - cos[k] * lj)
+            jac[k][_PJ[k]] = 2.0 * (lj - cos[k] * li)
+        step = _solve3_1(jac, r)
+        l = [l[k] - step[k] for k in range(3)]
+        ms, ml = max(abs(v) for v in step), max(abs(v) for v in l)
+        converged = all(v == v for v in step + l) and ms <= 1e-15 * ml
+        if converged:
+            break
+    ok = converged and all(v > 0 for v in l) and all(math.isfinite(v) for v in l)
+    tip, ok_t = _trilaterate_1(p, l if ok else [1.0, 1.0, 1.0])
+    ok = ok and ok_t
+    u2 = [(p[k][2] - tip[2]) / l[k] for k in range(3)]  # rotation[2, 2] = sum_k u_k,z binv[k, 2]
+    ok = ok and (u2[0] * bcol[0] + u2[1] * bcol[1] + u2[2] * bcol[2]) > 0
+    return tip, p, l, ok
+
+
+def _trilaterate_1(p, l):
+    """kinematics.trilateration._kernel and trilaterate's checks at one point."""
+    ax, ay, az = p[0]
+    ex, ey, ez = p[1][0] - ax, p[1][1] - ay, p[1][2] - az
+    fx, fy, fz = p[2][0] - ax, p[2][1] - ay, p[2][2] - az
+    nx, ny, nz = ey * fz - ez * fy, ez * fx - ex * fz, ex * fy - ey * fx
+    ee = ex * ex + ey * ey + ez * ez
+    ff = fx * fx + fy * fy + fz * fz
+    ef = ex * fx + ey * fy + ez * fz
+    nn = ee * ff - ef * ef
+    la, lb, lc = l
+    la2 = la * la
+    k1 = (ee + la2 - lb * lb) * 0.5
+    k2 = (ff + la2 - lc * lc) * 0.5
+    if nn == 0.0:
+        raise _Exceptional
+    inv = 1.0 / nn
+    s = (k1 * ff - k2 * ef) * inv
+    t = (k2 * ee - k1 * ef) * inv
+    h = (la2 - (s * k1 + t * k2)) * inv
+    ok = nn > ee * ff * COLLINEAR_TOLERANCE and h >= 0.0 and nz != 0.0
+    h = -(math.sqrt(h) * (1.0 if nz > 0 else -1.0 if nz < 0 else 0.0)) if h >= 0.0 else math.nan
+    tip = [s * ex + ax + t * fx + h * nx, s * ey + ay + t * fy + h * ny, s * ez + az + t * fz + h * nz]
+    ok = ok and la > 0 and lb > 0 and lc > 0 and math.isfinite(tip[2])
+    return (tip if ok else [math.nan] * 3), ok
+
+
+def _motor_jacobian_1(const, tip, p, l):
+    """motor_jacobian() at one pose (lists): (3, 3) array."""
+    _, _, c, _, s = const
+    nrows = [[tip[j] - p[i][j] for j in range(3)] for i in range(3)]
+    ninv = _inv3_1(nrows)
+    d_dl = ninv * np.array(l)
+    d_dp = ninv[:, :, None] * np.array(nrows)[None, :, :]
+    a, k = [[0.0] * 3 for _ in range(3)], [[0.0] * 3 for _ in range(3)]
+    sl = s.tolist()
+    for q in range(3):
+        i, j = _PI[q], _PJ[q]
+        li, lj = l[i], l[j]
+        a[q][i] = 2.0 * (li - c[q] * lj)
+        a[q][j] = 2.0 * (lj - c[q] * li)
+        dpp = [p[i][m] - p[j][m] for m in range(3)]
+        k[q][i] = 2.0 * (dpp[0] * sl[i][0] + dpp[1] * sl[i][1] + dpp[2] * sl[i][2])
+        k[q][j] = -2.0 * (dpp[0] * sl[j][0] + dpp[1] * sl[j][1] + dpp[2] * sl[j][2])
+    return (np.einsum("...kij,ij->...ki", d_dp[None], s)
+            + d_dl[None] @ (_inv3_1(a)[None] @ np.array(k)[None]))[0]
+
+
+def _norm_1(v):
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+def _inverse_1(geometry, x, z):
+    """inverse()'s loop at one tip x (3 floats) from z (3 floats): (z, err)."""
+    const = _scalar_constants(geometry)
+    tip, piv, ln, ok = _forward_1(const, z)
+    err = _norm_1([tip[k] - x[k] for k in range(3)]) if ok else math.inf
+    radius = _TRUST_START
+    active = err > _TIP_TOL
+    for _ in range(_INVERSE_ITER):
+        if not active:
+            break
+        jac = _motor_jacobian_1(const, tip, piv, ln).tolist()
+        step = [-v for v in _solve3_1(jac, [tip[k] - x[k] for k in range(3)])]
+        norm = _norm_1(step)
+        if norm != norm:
+            raise _Exceptional
+        scale = min(1.0, radius / max(norm, 1e-300))
+        trial = [z[k] + scale * step[k] for k in range(3)]
+        ttip, tpiv, tln, tok = _forward_1(const, trial)
+        terr = _norm_1([ttip[k] - x[k] for k in range(3)])
+        better = tok and terr < err
+        if better:
+            z, err, tip, piv, ln = trial, terr, ttip, tpiv, tln
+        radius = min(2.0 * radius, _TRUST_MAX) if better else 0.25 * radius
+        active = err > _TIP_TOL and radius > 1e-12
+    return z, err

@@ -102,3 +102,25 @@ def test_non_strict_marks_unreachable(geometry):
     z, ok = inverse(geometry, [[0.4, 0.0, 0.0], [0.0, 0.0, -0.33]], strict=False)
     assert ok.tolist() == [False, True]
     assert np.all(np.isnan(z[0]))
+
+
+def test_one_point_inverse_is_the_batched_one_to_the_bit(geometry, rng):
+    """inverse() of a single tip runs plain-Python arithmetic (kinematics.mechanism._inverse_1);
+    it must give the batched path's bits, from home, from near and far starts, and unreachable."""
+    from kinematics import mechanism
+
+    z = random_motors(geometry, rng, 60)
+    tips = forward(geometry, z).tip
+    starts = [np.zeros(3), None, None]
+    cases = [(x, s if s is not None else z[k] + rng.normal(0, 10.0 ** -rng.integers(2, 9), 3))
+             for k, x in enumerate(tips) for s in starts]
+    cases.append((np.array([0.0, 0.0, 5.0]), np.zeros(3)))  # far outside: no configuration
+    for x, s in cases:
+        ref_z, ref_err = mechanism._inverse_batch(geometry, x[None], np.array(s, float)[None].copy())
+        ref_ok = bool(ref_err[0] <= 1e-12)
+        z1, ok1 = inverse(geometry, x, initial=s, strict=False)
+        assert bool(ok1) == ref_ok and np.array_equal(z1, ref_z[0] if ref_ok else np.full(3, np.nan), equal_nan=True)
+        one_z, one_err = mechanism._inverse_1(geometry, x.tolist(), list(map(float, s)))  # the fast path itself
+        assert np.array_equal(np.array(one_z), ref_z[0], equal_nan=True) and one_err == ref_err[0]
+    with pytest.raises(OutOfWorkspace):
+        inverse(geometry, np.array([0.0, 0.0, 5.0]))
