@@ -186,9 +186,19 @@ def forward(geometry: Geometry, motors, *, strict: bool = True, check_limits: bo
         With ``strict``: raise :class:`OutOfWorkspace` naming the first limit violated.
     """
     z = _as_points(motors, "motors")
-    pivots = geometry.pivots(z)
-    lengths, ok = _solve_lengths(pivots, _pair_cos(geometry))
-    tip, u, rotation, ok = _assemble(geometry, z, pivots, lengths, ok)
+    small = None
+    if z.size == 3:  # one point: plain-Python arithmetic (the same bits, no per-call cost; several
+        # points stay batched: the batch's Newton runs until all converge, in numpy's layouts)
+        try:
+            small = _forward_small(geometry, z)
+        except (_Exceptional, ValueError, ZeroDivisionError, OverflowError):
+            small = None
+    if small is not None:
+        tip, pivots, lengths, rotation, u, ok = small
+    else:
+        pivots = geometry.pivots(z)
+        lengths, ok = _solve_lengths(pivots, _pair_cos(geometry))
+        tip, u, rotation, ok = _assemble(geometry, z, pivots, lengths, ok)
     pose = Pose(motors=z, tip=tip, pivots=pivots, lengths=lengths, rotation=rotation,
                 tilt=_tilt(u, home_leg_directions(geometry)), ok=ok)
     if strict:
@@ -357,40 +367,84 @@ def _inv3_1(m):
 
 
 def _solve3_1(m, b):
-    return np.einsum("...ij,...j->...i", _inv3_1(m)[None], np.array(b)[None])[0].tolist()
+    return _solve3_rows([m], [b])[0]
 
 
-def _forward_1(const, z):
-    """(tip, pivots, lengths, ok) of forward() at one motor vector z (3 floats)."""
+def _solve3_rows(ms, bs):
+    """kinematics.linalg.solve3 of a batch of matrices (nested lists) and right-hand sides, as
+    one einsum call on arrays laid out as the batched code's (einsum's result depends on the
+    rows' alignment)."""
+    inv = np.concatenate([_inv3_1(m)[None] for m in ms]) if len(ms) > 1 else _inv3_1(ms[0])[None]
+    return np.einsum("...ij,...j->...i", inv, np.array(bs)).tolist()
+
+
+def _forward_1(const, z, upright=True):
+    """(tip, pivots, lengths, ok) of forward() at one motor vector z (3 floats) (``upright``
+    False: ``ok`` without the frame's upright test, which the caller makes)."""
+    return _forward_rows(const, [z], upright)[0]
+
+
+def _forward_rows(const, zs, upright=True):
+    """:func:`_forward_1` of rows iterated together (the law-of-cosines Newton until every row
+    has converged, as the batched code's). Bit for bit the batched code's for one row only:
+    with several, numpy's einsum sums in the order its operands' layouts give."""
     ph, md, cos, bcol, _ = const
-    p = [[ph[i][j] + z[i] * md[i][j] for j in range(3)] for i in range(3)]
-    d2 = []
-    for k in range(3):
-        pi, pj = p[_PI[k]], p[_PJ[k]]
-        dx, dy, dz = pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]
-        d2.append(dx * dx + dy * dy + dz * dz)
-    iso = [math.sqrt(d2[k] / (2.0 * (1.0 - cos[k]))) for k in range(3)]
-    l = [0.5 * (iso[0] + iso[2]), 0.5 * (iso[1] + iso[0]), 0.5 * (iso[2] + iso[1])]
-    converged = False
-    for _ in range(_MAX_ITER):
-        r, jac = [], [[0.0] * 3 for _ in range(3)]
+    ps, d2s, ls = [], [], []
+    for z in zs:
+        p = [[ph[i][j] + z[i] * md[i][j] for j in range(3)] for i in range(3)]
+        d2 = []
         for k in range(3):
-            li, lj = l[_PI[k]], l[_PJ[k]]
-            r.append(li * li + lj * lj - 2.0 * cos[k] * li * lj - d2[k])
-            jac[k][_PI[k]] = 2.0 * (li - cos[k] * lj)
-            jac[k][_PJ[k]] = 2.0 * (lj - cos[k] * li)
-        step = _solve3_1(jac, r)
-        l = [l[k] - step[k] for k in range(3)]
-        ms, ml = max(abs(v) for v in step), max(abs(v) for v in l)
-        converged = all(v == v for v in step + l) and ms <= 1e-15 * ml
-        if converged:
+            pi, pj = p[_PI[k]], p[_PJ[k]]
+            dx, dy, dz = pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]
+            d2.append(dx * dx + dy * dy + dz * dz)
+        iso = [math.sqrt(d2[k] / (2.0 * (1.0 - cos[k]))) for k in range(3)]
+        ps.append(p)
+        d2s.append(d2)
+        ls.append([0.5 * (iso[0] + iso[2]), 0.5 * (iso[1] + iso[0]), 0.5 * (iso[2] + iso[1])])
+    conv = [False] * len(zs)
+    for _ in range(_MAX_ITER):
+        rs, jacs = [], []
+        for d2, l in zip(d2s, ls):
+            r, jac = [], [[0.0] * 3 for _ in range(3)]
+            for k in range(3):
+                li, lj = l[_PI[k]], l[_PJ[k]]
+                r.append(li * li + lj * lj - 2.0 * cos[k] * li * lj - d2[k])
+                jac[k][_PI[k]] = 2.0 * (li - cos[k] * lj)
+                jac[k][_PJ[k]] = 2.0 * (lj - cos[k] * li)
+            rs.append(r)
+            jacs.append(jac)
+        for q, step in enumerate(_solve3_rows(jacs, rs)):
+            l = [ls[q][k] - step[k] for k in range(3)]
+            ls[q] = l
+            conv[q] = all(v == v for v in step + l) and max(abs(v) for v in step) <= 1e-15 * max(abs(v) for v in l)
+        if all(conv):
             break
-    ok = converged and all(v > 0 for v in l) and all(math.isfinite(v) for v in l)
-    tip, ok_t = _trilaterate_1(p, l if ok else [1.0, 1.0, 1.0])
-    ok = ok and ok_t
-    u2 = [(p[k][2] - tip[2]) / l[k] for k in range(3)]  # rotation[2, 2] = sum_k u_k,z binv[k, 2]
-    ok = ok and (u2[0] * bcol[0] + u2[1] * bcol[1] + u2[2] * bcol[2]) > 0
-    return tip, p, l, ok
+    out = []
+    for p, l, c in zip(ps, ls, conv):
+        ok = c and all(v > 0 for v in l) and all(math.isfinite(v) for v in l)
+        tip, ok_t = _trilaterate_1(p, l if ok else [1.0, 1.0, 1.0])
+        ok = ok and ok_t
+        if upright:
+            u2 = [(p[k][2] - tip[2]) / l[k] for k in range(3)]  # rotation[2, 2] = sum_k u_k,z binv[k, 2]
+            ok = ok and (u2[0] * bcol[0] + u2[1] * bcol[1] + u2[2] * bcol[2]) > 0
+        out.append((tip, p, l, ok))
+    return out
+
+
+def _forward_small(geometry, z):
+    """forward()'s Pose fields at one motor vector z (3,) or (1, 3): the row in plain Python
+    (:func:`_forward_1`), the frame's rotation and tilt by the batched code itself."""
+    const = _scalar_constants(geometry)
+    rows = _forward_rows(const, z.reshape(-1, 3).tolist(), upright=False)
+    batch = z.shape[:-1]
+    tip = np.array([r[0] for r in rows]).reshape(batch + (3,))
+    pivots = np.array([r[1] for r in rows]).reshape(batch + (3, 3))
+    lengths = np.array([r[2] for r in rows]).reshape(batch + (3,))
+    ok = np.array([r[3] for r in rows], dtype=bool).reshape(batch)
+    u = (pivots - tip[..., None, :]) / lengths[..., None]
+    rotation = np.swapaxes(u, -1, -2) @ np.linalg.inv(geometry.leg_directions.T)
+    ok = ok & (rotation[..., 2, 2] > 0)
+    return tip, pivots, lengths, rotation, u, ok
 
 
 def _trilaterate_1(p, l):

@@ -124,3 +124,24 @@ def test_one_point_inverse_is_the_batched_one_to_the_bit(geometry, rng):
         assert np.array_equal(np.array(one_z), ref_z[0], equal_nan=True) and one_err == ref_err[0]
     with pytest.raises(OutOfWorkspace):
         inverse(geometry, np.array([0.0, 0.0, 5.0]))
+
+
+def test_forward_of_a_few_points_is_the_batched_one_to_the_bit(geometry, rng):
+    """forward() of one point runs plain-Python arithmetic; every field must be the batched
+    code's, inside and far outside the workspace (and batches stay batched)."""
+    from kinematics import mechanism
+
+    def batched(z):
+        pivots = geometry.pivots(z)
+        lengths, ok = mechanism._solve_lengths(pivots, mechanism._pair_cos(geometry))
+        tip, u, rotation, ok = mechanism._assemble(geometry, z, pivots, lengths, ok)
+        return dict(tip=tip, pivots=pivots, lengths=lengths, rotation=rotation, ok=ok,
+                    tilt=mechanism._tilt(u, mechanism.home_leg_directions(geometry)))
+
+    z = np.concatenate([random_motors(geometry, rng, 40), rng.uniform(-3, 3, size=(40, 3))])
+    rng.shuffle(z)
+    for k in range(0, len(z), 4):
+        for part in (z[k:k + 4], z[k:k + 1], z[k]):
+            fast, ref = forward(geometry, part, strict=False), batched(part)
+            for f, v in ref.items():
+                assert np.array_equal(getattr(fast, f), v, equal_nan=True), f
