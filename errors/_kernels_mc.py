@@ -216,30 +216,23 @@ def _point_stats(dev, ok, k, par, ci_am, has_am, work, n_ok_out, mean, cov, m4, 
         for t in range(m):
             cnt += (_maha(ci_am, x0[t], x1[t], x2[t]) <= k2) & ok[t]
     nl0 = nl1 = nl2 = nh0 = nh1 = nh2 = nd = 0
-    for t in range(m):
-        if ok[t]:
-            x, y, z, d2 = x0[t], x1[t], x2[t], d2v[t]
-            if x <= lo0:
-                cand[0, nl0] = x
-                nl0 += 1
-            if y <= lo1:
-                cand[1, nl1] = y
-                nl1 += 1
-            if z <= lo2:
-                cand[2, nl2] = z
-                nl2 += 1
-            if x >= hi0:
-                cand[3, nh0] = x
-                nh0 += 1
-            if y >= hi1:
-                cand[4, nh1] = y
-                nh1 += 1
-            if z >= hi2:
-                cand[5, nh2] = z
-                nh2 += 1
-            if d2 >= t_d2:
-                cand[6, nd] = d2
-                nd += 1
+    for t in range(m):  # branch-free: every value stored, the count advanced where it belongs
+        o = ok[t]
+        x, y, z, d2 = x0[t], x1[t], x2[t], d2v[t]
+        cand[0, nl0] = x
+        nl0 += o & (x <= lo0)
+        cand[1, nl1] = y
+        nl1 += o & (y <= lo1)
+        cand[2, nl2] = z
+        nl2 += o & (z <= lo2)
+        cand[3, nh0] = x
+        nh0 += o & (x >= hi0)
+        cand[4, nh1] = y
+        nh1 += o & (y >= hi1)
+        cand[5, nh2] = z
+        nh2 += o & (z >= hi2)
+        cand[6, nd] = d2
+        nd += o & (d2 >= t_d2)
     n_ok_out[k] = n
     mean[k, 0], mean[k, 1], mean[k, 2] = mu0, mu1, mu2
     cov[k, 0, 0], cov[k, 0, 1], cov[k, 0, 2] = c00, c01, c02
