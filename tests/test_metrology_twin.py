@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 
 from errors.calibration import geometry_vector
-from errors.metrology import (DEFAULT_LASER_RANDOM_SHARE, MachineKnowledge, distance_task, flat, sphere_shape,
-                              sphere_task, task_errors, task_uncertainty)
+from errors.metrology import (DEFAULT_BACKLASH_RANDOM_SHARE, DEFAULT_LASER_RANDOM_SHARE, MachineKnowledge,
+                              backlash_sigmas, distance_task, flat, sphere_shape, sphere_task, task_errors,
+                              task_uncertainty)
 from kinematics import forward, home_pose, inverse, load_geometry, trilaterate, trilateration_jacobians
 from sim import DEFAULT_RANDOM_SHARE, Perturbation, inject
 from sim.calibration import SimMachine, full_calibration
@@ -200,6 +201,38 @@ def test_the_en_coverage_is_the_same_on_one_and_two_workers():
 
 def test_the_knowledge_uses_the_twins_laser_share():
     assert DEFAULT_LASER_RANDOM_SHARE == DEFAULT_RANDOM_SHARE["ed"]
+    assert DEFAULT_BACKLASH_RANDOM_SHARE == DEFAULT_RANDOM_SHARE["em"]
+
+
+def test_the_virtual_cmm_predicts_the_twins_backlash_bias():
+    """Twins with the backlash alone (Table 1 actual em, the twin's draw: a half gap |N| per motor
+    and its random part; no pre-travel variation) measure the three validation tasks; the mean
+    error over 12 machines agrees with the virtual CMM's mean error for the same knowledge (the
+    lag along each motor's motion, :class:`errors.metrology.MachineKnowledge`) to 3 standard errors,
+    and lies more than 3 standard errors from the zero a zero-mean encoder noise of the same rms
+    predicts (the bias unmodelled). Measured here: sphere -0.61 +- 0.08 um (predicted -0.56),
+    distance -0.44 +- 0.11 (-0.53), plane -0.176 +- 0.028 (-0.188); the spread over the machines
+    0.28 / 0.38 / 0.099 um against the predicted u 0.29 / 0.38 / 0.097 um."""
+    tasks = validation_tasks(G)
+    shapes = [s for task in tasks for s in task.shapes]
+    t = G.error_table("actual")
+    n = 12
+    errors = np.empty((n, len(tasks)))
+    for i in range(n):
+        pert = Perturbation.draw(G, "actual", seed=400 + i, sources=("em",))
+        pr = Prober(G, shapes, perturbation=pert, seed=i)
+        for k, task in enumerate(tasks):
+            errors[i, k] = task.value(np.array([x.centre for x in pr.run(task.plan)]), P) - task.true_value
+    lag = MachineKnowledge(G, np.zeros((21, 21)), sigma_laser=0.0, sigma_pretravel=0.0,
+                           **backlash_sigmas(t.standard_uncertainty(t.em)))
+    noise = dataclasses.replace(lag, sigma_encoder=t.standard_uncertainty(t.em), sigma_backlash=0.0)
+    for k, task in enumerate(tasks):
+        mean, se = errors[:, k].mean(), errors[:, k].std(ddof=1) / np.sqrt(n)
+        predicted = task_uncertainty(task, lag, P, np.random.default_rng(k), trials=20_000)
+        unmodelled = task_uncertainty(task, noise, P, np.random.default_rng(k), trials=20_000)
+        assert abs(mean - predicted.mean_error) <= 3 * se, (task.kind, mean, predicted.mean_error, se)
+        assert abs(mean - unmodelled.mean_error) > 3 * se, (task.kind, mean, unmodelled.mean_error, se)
+        assert predicted.mean_error < 0  # every task reads short: each touch is recorded ahead of the ball
 
 
 def test_the_calibration_record_rebuilds_the_machine(tmp_path):

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from errors import InputError
 from errors.calibration import geometry_vector, predicted_tip_covariance
-from errors.metrology import (MachineKnowledge, distance_task, plane_task, sphere_task, task_errors,
-                              task_uncertainty)
+from errors.metrology import (MachineKnowledge, backlash_sigmas, distance_task, plane_task, sphere_task, task_errors,
+                              task_uncertainty, touch_motion)
 from kinematics import home_pose, load_geometry, trilateration_jacobians
 
 G = load_geometry()
@@ -62,6 +64,60 @@ def test_laser_noise_monte_carlo_against_linear_propagation():
     assert np.allclose(np.diag(np.cov(e.T)), np.diag(lin), rtol=5 * np.sqrt(2 / m))
 
 
+def test_the_backlash_lag_is_half_normal_along_each_motors_motion():
+    """Backlash alone: the pivot lags its encoder by h >= 0 along the motor's motion (h one per motor
+    and machine, |N(0, sigma_b)|): the errors map back, through the encoder mode's Jacobian, onto
+    lags with the motion's sign, mean sqrt(2/pi) sigma_b and rms sigma_b, common to every touch
+    with the same motion; reversing the approach reverses the error."""
+    from kinematics import forward
+
+    sb = 2e-7
+    know = MachineKnowledge.from_calibration(G, np.zeros((21, 21)), sigma_laser=0.0, sigma_encoder=0.0,
+                                             sigma_pretravel=0.0, sigma_backlash=sb)
+    pts = C + np.array([[0.02, 0.01, -0.03], [0.021, 0.009, -0.03]])
+    down = np.tile([0, 0, -1.0], (2, 1))
+    s = know.motor_motion(pts - 1e-3 * down, pts)
+    assert np.array_equal(s, -np.ones((2, 3)))  # a move down drives all three motors down
+    m = 20_000
+    e = know.point_errors(pts, down, np.random.default_rng(6), m)
+    z, _ = know.readings(pts)
+
+    def lags(k):  # err = x(z, l) - x(z - s h, l) = J s h to first order, J = d tip / d z with l held
+        pose = forward(G, z[k])
+        _, d_dp = trilateration_jacobians(pose.tip, pose.pivots, pose.lengths)
+        path = (forward(G, z[k] + 1e-3).pivots - pose.pivots) / 1e-3  # each pivot's (straight) motor path
+        return np.linalg.solve(np.einsum("kij,ij->ki", d_dp, path), e[:, k].T).T * s[k]
+
+    lag = lags(0)
+    assert np.min(lag) >= -1e-4 * sb  # never ahead of the encoder
+    assert np.mean(lag) == pytest.approx(sb * math.sqrt(2 / math.pi), rel=0.02)
+    assert np.sqrt(np.mean(lag ** 2)) == pytest.approx(sb, rel=0.02)
+    assert np.allclose(lags(1), lag, atol=1e-3 * sb)  # the same lag at another touch: correlated
+    up = know.point_errors(pts, -down, np.random.default_rng(6), m)
+    assert np.allclose(up, -e, atol=1e-3 * sb)
+    # the knowledge's split of em: random share f per reading, sqrt(1 - f) to the lag
+    assert backlash_sigmas(3e-7, 0.25) == {"sigma_encoder": pytest.approx(1.5e-7), "sigma_backlash": pytest.approx(3e-7 * math.sqrt(0.75))}
+    with pytest.raises(InputError, match="random share"):
+        backlash_sigmas(3e-7, 1.5)
+    with pytest.raises(InputError, match="motion"):
+        know.point_errors(pts, down, np.random.default_rng(6), 3, motion=np.ones((3, 3)))
+
+
+def test_a_tasks_backlash_signs_come_from_its_probing_moves():
+    """A plane probed downwards: every motor moves down at every touch; a bidirectional distance:
+    the two touches move the motors opposite ways; the mean error holds the mean lag (the
+    distance reads short: each end is recorded ahead of the ball along its approach)."""
+    know = MachineKnowledge.from_calibration(G, np.zeros((21, 21)), sigma_laser=0.0, sigma_encoder=0.0,
+                                             sigma_pretravel=0.0, sigma_backlash=2e-7)
+    plane = plane_task(C + [0.01, 0.02, -0.03], (0, 0, 1.0), 9)
+    assert np.array_equal(touch_motion(plane, know, PROBE), -np.ones((9, 3)))
+    dist = distance_task(C - 0.03, C + 0.03, 0.01, 0.01)
+    s = touch_motion(dist, know, PROBE)
+    assert np.array_equal(s[0], -s[1]) and np.all(s != 0)
+    e = task_errors(dist, know, PROBE, np.random.default_rng(7), 20_000)
+    assert np.mean(e) < -10 * np.std(e) / np.sqrt(len(e))
+
+
 def test_pretravel_variation_moves_points_along_the_approach_only():
     know = MachineKnowledge.from_calibration(G, np.zeros((21, 21)), sigma_laser=0.0, sigma_encoder=0.0,
                                              sigma_pretravel=1e-7)
@@ -77,7 +133,9 @@ def test_table_knowledge_follows_table_1():
     sd = np.sqrt(np.diag(k.covariance))
     assert np.allclose(sd[:9], t.es / 3) and np.allclose(sd[9:15], 0)
     assert np.allclose(sd[15:18], t.ed / 3 * np.sqrt(0.5)) and k.sigma_laser == pytest.approx(t.ed / 3 * np.sqrt(0.5))
-    assert k.sigma_pretravel == pytest.approx(t.ep / 3) and k.sigma_encoder == pytest.approx(t.em / 3)
+    assert k.sigma_pretravel == pytest.approx(t.ep / 3)
+    # the backlash: its random share per reading, the rest the lag's systematic draw (em's variance split)
+    assert k.sigma_encoder == pytest.approx(t.em / 3 * np.sqrt(0.5)) and k.sigma_backlash == pytest.approx(t.em / 3 * np.sqrt(0.5))
     assert np.allclose(geometry_vector(k.geometry), geometry_vector(G))
 
 
@@ -103,7 +161,7 @@ def test_the_knowledge_follows_the_epsilon_sigma_rule_and_the_distribution():
     assert np.allclose(sd[15:18], u(t.ed) * np.sqrt(0.5), rtol=1e-15)
     assert k.sigma_laser == pytest.approx(u(t.ed) * np.sqrt(0.5), rel=1e-15)
     assert k.sigma_pretravel == k.sigma_ball == pytest.approx(u(t.ep), rel=1e-15)
-    assert k.sigma_encoder == pytest.approx(u(t.em), rel=1e-15)
+    assert math.hypot(k.sigma_encoder, k.sigma_backlash) == pytest.approx(u(t.em), rel=1e-15)
     assert k.sigma_common_length == pytest.approx(u(np.hypot(t.eab, t.ecos)), rel=1e-15)
     # only the pre-travel on: the errors along the approach are uniform with that sigma
     only = MachineKnowledge(g, np.zeros((21, 21)), 0.0, 0.0, k.sigma_pretravel, distribution="uniform")

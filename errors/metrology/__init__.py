@@ -18,10 +18,11 @@ from .features import (PlaneFeature, SphereFeature, bidirectional_distance, chec
                        sphere_feature)
 from .iso10360 import (Decision, LengthEvaluation, MpeFit, ProbingEvaluation, decide, evaluate_lengths,
                        evaluate_probing, length_test_uncertainty, mpe_fit, mpe_from_um)
-from .knowledge import DEFAULT_LASER_RANDOM_SHARE, STATES, MachineKnowledge
+from .knowledge import (DEFAULT_BACKLASH_RANDOM_SHARE, DEFAULT_LASER_RANDOM_SHARE, MOTION_STEP, STATES,
+                        MachineKnowledge, backlash_sigmas)
 from .layouts import REPEATS, LengthPosition, hemisphere_directions, iso10360_2_positions, iso10360_5_directions, sphere_directions
 from .tasks import TASKS, Task, TouchPlan, distance_task, plane_task, sphere_task
-from .uncertainty import BLOCK, TaskUncertainty, task_errors, task_uncertainty
+from .uncertainty import BLOCK, TaskUncertainty, task_errors, task_uncertainty, touch_motion
 
 __all__ = [
     "Shape", "box_along", "flat", "frame_along", "gauge_block", "sphere_shape", "step_gauge",
@@ -30,9 +31,10 @@ __all__ = [
     "sphere_feature",
     "Decision", "LengthEvaluation", "MpeFit", "ProbingEvaluation", "decide", "evaluate_lengths",
     "evaluate_probing", "length_test_uncertainty", "mpe_fit", "mpe_from_um",
-    "DEFAULT_LASER_RANDOM_SHARE", "STATES", "MachineKnowledge",
+    "DEFAULT_BACKLASH_RANDOM_SHARE", "DEFAULT_LASER_RANDOM_SHARE", "MOTION_STEP", "STATES", "MachineKnowledge",
+    "backlash_sigmas",
     "REPEATS", "LengthPosition", "hemisphere_directions", "iso10360_2_positions", "iso10360_5_directions",
     "sphere_directions",
     "TASKS", "Task", "TouchPlan", "distance_task", "plane_task", "sphere_task",
-    "BLOCK", "TaskUncertainty", "task_errors", "task_uncertainty",
+    "BLOCK", "TaskUncertainty", "task_errors", "task_uncertainty", "touch_motion",
 ]

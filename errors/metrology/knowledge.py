@@ -21,9 +21,7 @@ x/3 for the normal distribution, Eq 13):
   nominal geometry; Table 1 column ``values`` as the twin draws it (:mod:`sim.perturb`): pivot
   centres u(es) per coordinate; dead distances (laser bias) u(ed) sqrt(1 - f_ed) and laser
   noise u(ed) sqrt(f_ed) per reading, f_ed the laser's random share (0.5, as the twin's
-  default); encoder u(em) per reading (the backlash lag depends on each motor's approach
-  direction, which varies over a task's touches: taken as random, with the rms of the twin's
-  systematic gap and its random part together); leg angles u(etheta)/l_home (no effect in the
+  default); the motors' backlash (below) with u(em); leg angles u(etheta)/l_home (no effect in the
   encoder mode); the probe ball's offset from the apex u(ep) per axis and its pre-travel
   variation u(ep) per touch; Abbe and cosine errors as one common length error
   u(sqrt(eab^2 + ecos^2)). Not included: the runner-bore offsets eb, whose effect on the
@@ -32,9 +30,28 @@ x/3 for the normal distribution, Eq 13):
   motor-path slopes (not in Table 1).
 * ``calibrated`` (:meth:`MachineKnowledge.from_calibration`): the calibrated geometry and the
   calibration's 21 x 21 covariance (``tetracmm calibrate --out``), the readings' random parts
-  and the pre-travel variation; the ball offset and common length errors are absorbed by the
+  the backlash (as above) and the pre-travel variation; the ball offset and common length errors are absorbed by the
   calibration (the master CMM measured the ball centre; a common length error is a dead
   distance).
+
+The backlash (Table 1's em). Physics: a motor's nut has a gap; while the motor drives, the
+carriage (and the pivot on it) is pushed from behind, so it lags the encoder by half the gap h
+along the motor's direction of motion s = +-1: the pivot's true height is ``z - s h``. The sign
+is known for every touch (the machine commands the approach: s is the sign of the motor's move
+from the touch's start, contact centre - L d, to its recorded centre, through the measuring
+model's inverse kinematics; :meth:`MachineKnowledge.motor_motion`); h >= 0 is one unknown value
+per motor and machine, with the known distribution the twin draws it from
+(:meth:`sim.perturb.Perturbation.draw`: h = |x|, x of standard deviation u(em) sqrt(1 - f_em)
+from the table's distribution, f_em the random share, 0.5 as the twin's default), plus a random
+part per reading of u(em) sqrt(f_em). So the lag is a known systematic effect with an uncertain
+size: the virtual CMM draws h once per trial (one machine) and applies it with each touch's sign.
+Per GUM, the task's mean error over the trials (which holds E[h] = sqrt(2/pi) u(em) sqrt(1 - f_em)
+for the normal table, sqrt(3)/2 times it for the uniform one) is the correction the estimate
+applies (:mod:`.uncertainty`: the estimate is the measured value less the mean error), and the
+spread of h about its mean (and its correlation over the touches, one h for all) is in u. A
+zero-mean per-reading noise of rms u(em) in its place leaves the mean lag uncorrected (a bias of
+the sphere's diameter, -0.55 um with the actual values, about 0.05 u) and averages the lag down
+over touches where it is common (the plane's, all approached downwards).
 
 The inputs are drawn with these standard deviations from the Table 1 column's
 ``distribution`` (:func:`kinematics.draw_errors`: normal, or uniform on +- sqrt(3) sigma) in
@@ -54,11 +71,29 @@ from kinematics import DISTRIBUTIONS, Geometry, draw_errors, forward, inverse, l
 from ..calibration.model import GEOMETRY_PARAMETER_NAMES, geometry_vector, parameter_scale
 from ..exceptions import InputError
 
-__all__ = ["MachineKnowledge", "STATES", "DEFAULT_LASER_RANDOM_SHARE"]
+__all__ = ["MachineKnowledge", "STATES", "DEFAULT_LASER_RANDOM_SHARE", "DEFAULT_BACKLASH_RANDOM_SHARE",
+           "backlash_sigmas", "MOTION_STEP"]
 
 STATES = ("nominal", "calibrated")
 #: the twin's default random share of ed (sim.perturb.DEFAULT_RANDOM_SHARE["ed"]; a test checks it)
 DEFAULT_LASER_RANDOM_SHARE = 0.5
+#: the twin's default random share of em (sim.perturb.DEFAULT_RANDOM_SHARE["em"]; a test checks it)
+DEFAULT_BACKLASH_RANDOM_SHARE = 0.5
+#: m, the step back along the approach that gives the motors' direction of motion when a touch's
+#: start is not given (:meth:`MachineKnowledge.point_errors`)
+MOTION_STEP = 1e-5
+
+
+def backlash_sigmas(em_sigma: float, random_share: float = DEFAULT_BACKLASH_RANDOM_SHARE) -> dict:
+    """``{"sigma_encoder": u sqrt(f), "sigma_backlash": u sqrt(1 - f)}`` for the backlash's standard
+    uncertainty u = u(em) and its random share f (module docstring): the keywords of
+    :class:`MachineKnowledge`'s encoder terms."""
+    if not (math.isfinite(em_sigma) and em_sigma >= 0):
+        raise InputError(f"the backlash's standard uncertainty must be finite and >= 0, got {em_sigma}")
+    if not 0.0 <= random_share <= 1.0:
+        raise InputError(f"the backlash's random share must lie in [0, 1], got {random_share}")
+    return {"sigma_encoder": em_sigma * math.sqrt(random_share),
+            "sigma_backlash": em_sigma * math.sqrt(1.0 - random_share)}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -70,6 +105,8 @@ class MachineKnowledge:
     geometry : Geometry          the measuring model's geometry
     covariance : (21, 21)        of the true parameters about ``geometry_vector(geometry)``
     sigma_laser, sigma_encoder : m   random part of each reading
+    sigma_backlash : m           the backlash lag's systematic draw: h = |x| per motor and machine,
+                                 x of this standard deviation; the lag is h along the motion
     sigma_pretravel : m          pre-travel variation per touch (along the approach)
     sigma_ball : m               systematic ball-centre offset per axis
     sigma_common_length : m      systematic length error common to the three lasers
@@ -86,6 +123,7 @@ class MachineKnowledge:
     sigma_pretravel: float
     sigma_ball: float = 0.0
     sigma_common_length: float = 0.0
+    sigma_backlash: float = 0.0
     state: str = "nominal"
     label: str = ""
     distribution: str = "normal"
@@ -101,7 +139,8 @@ class MachineKnowledge:
             raise InputError("the parameter covariance is not symmetric")
         cov = readonly(0.5 * (cov + cov.T))
         object.__setattr__(self, "covariance", cov)
-        for k in ("sigma_laser", "sigma_encoder", "sigma_pretravel", "sigma_ball", "sigma_common_length"):
+        for k in ("sigma_laser", "sigma_encoder", "sigma_pretravel", "sigma_ball", "sigma_common_length",
+                  "sigma_backlash"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
                 raise InputError(f"{k} must be finite and >= 0, got {v}")
@@ -127,7 +166,8 @@ class MachineKnowledge:
     # ---- construction -----------------------------------------------------------------------
     @classmethod
     def from_table(cls, geometry: Geometry, values: str = "actual", *,
-                   laser_random_share: float = DEFAULT_LASER_RANDOM_SHARE) -> "MachineKnowledge":
+                   laser_random_share: float = DEFAULT_LASER_RANDOM_SHARE,
+                   backlash_random_share: float = DEFAULT_BACKLASH_RANDOM_SHARE) -> "MachineKnowledge":
         """An uncalibrated machine: Table 1 column ``values`` (module docstring)."""
         if not 0.0 <= laser_random_share <= 1.0:
             raise InputError(f"laser_random_share must lie in [0, 1], got {laser_random_share}")
@@ -139,23 +179,26 @@ class MachineKnowledge:
         var[15:18] = u(t.ed) ** 2 * (1.0 - laser_random_share)
         var[18:21] = (u(t.etheta) / l_home) ** 2
         return cls(geometry, np.diag(var), sigma_laser=u(t.ed) * math.sqrt(laser_random_share),
-                   sigma_encoder=u(t.em), sigma_pretravel=u(t.ep), sigma_ball=u(t.ep),
+                   **backlash_sigmas(u(t.em), backlash_random_share), sigma_pretravel=u(t.ep), sigma_ball=u(t.ep),
                    sigma_common_length=u(math.hypot(t.eab, t.ecos)), state="nominal",
                    label=f"uncalibrated, Table 1 {values} values", distribution=t.distribution)
 
     @classmethod
     def from_calibration(cls, geometry: Geometry, covariance, *, sigma_laser: float, sigma_encoder: float,
-                         sigma_pretravel: float, label: str = "calibrated") -> "MachineKnowledge":
-        """A calibrated machine: its geometry and the calibration's parameter covariance (21, 21)."""
+                         sigma_pretravel: float, sigma_backlash: float = 0.0,
+                         label: str = "calibrated") -> "MachineKnowledge":
+        """A calibrated machine: its geometry and the calibration's parameter covariance (21, 21); the
+        encoders' terms as :func:`backlash_sigmas` gives them."""
         return cls(geometry, np.asarray(covariance, float), sigma_laser=sigma_laser, sigma_encoder=sigma_encoder,
-                   sigma_pretravel=sigma_pretravel, state="calibrated", label=label)
+                   sigma_pretravel=sigma_pretravel, sigma_backlash=sigma_backlash, state="calibrated", label=label)
 
     def to_dict(self) -> dict:
         return {"state": self.state, "label": self.label, "parameters": list(GEOMETRY_PARAMETER_NAMES),
                 "vector": geometry_vector(self.geometry).tolist(), "covariance": self.covariance.tolist(),
                 "sigma_laser_m": self.sigma_laser, "sigma_encoder_m": self.sigma_encoder,
                 "sigma_pretravel_m": self.sigma_pretravel, "sigma_ball_m": self.sigma_ball,
-                "sigma_common_length_m": self.sigma_common_length, "distribution": self.distribution}
+                "sigma_common_length_m": self.sigma_common_length, "sigma_backlash_m": self.sigma_backlash,
+                "distribution": self.distribution}
 
     # ---- sampling -----------------------------------------------------------------------------
     def readings(self, centres):
@@ -166,13 +209,29 @@ class MachineKnowledge:
         pose = forward(self.geometry, z, check_limits=False)
         return z, laser_readings(self.geometry, pose.lengths)
 
-    def point_errors(self, centres, approach, rng: np.random.Generator, trials: int, readings=None) -> np.ndarray:
+    def motor_motion(self, starts, centres) -> np.ndarray:
+        """The motors' directions of motion (n, 3), +1 up, -1 down (0: not moving), of touches moving
+        the ball centre from ``starts`` to ``centres`` (n, 3) m, by the measuring model's inverse
+        kinematics (the motors the machine commands)."""
+        a = inverse(self.geometry, np.atleast_2d(np.asarray(starts, dtype=float)), check_limits=False)
+        b = inverse(self.geometry, np.atleast_2d(np.asarray(centres, dtype=float)), check_limits=False)
+        return np.sign(b - a)
+
+    def point_errors(self, centres, approach, rng: np.random.Generator, trials: int, readings=None,
+                     motion=None) -> np.ndarray:
         """Errors (trials, n, 3) m, estimate - truth, of the centres (n, 3) m recorded by touches
-        along ``approach`` (n, 3) (unit) for ``trials`` machines drawn from this knowledge."""
+        along ``approach`` (n, 3) (unit) for ``trials`` machines drawn from this knowledge.
+        ``motion`` (n, 3): the motors' directions of motion (:meth:`motor_motion` from each touch's
+        start); None: from a step of :data:`MOTION_STEP` back along the approach."""
         c = np.atleast_2d(np.asarray(centres, dtype=float))
         d = np.atleast_2d(np.asarray(approach, dtype=float))
         z, r = self.readings(c) if readings is None else readings
         m, n = int(trials), len(c)
+        if motion is None:
+            motion = self.motor_motion(c - MOTION_STEP * d, c) if self.sigma_backlash else np.zeros((n, 3))
+        s = np.asarray(motion, dtype=float)
+        if s.shape != (n, 3):
+            raise InputError(f"motion must have shape ({n}, 3), got {s.shape}")
         unit = self._unit(rng)
         v = geometry_vector(self.geometry) + unit((m, 21)) @ self._root.T
         home = v[:, :9].reshape(m, 1, 3, 3)
@@ -181,6 +240,8 @@ class MachineKnowledge:
         dead = v[:, 15:18].reshape(m, 1, 3)
         # the machine read (z, r); the truth behind those readings: reading minus its noise
         motor = z - self.sigma_encoder * unit((m, n, 3))
+        if self.sigma_backlash:  # h: one per motor and machine, >= 0; the pivot lags its encoder by s h
+            motor = motor - s * (self.sigma_backlash * np.abs(unit((m, 1, 3))))
         reading = r - self.sigma_laser * unit((m, n, 3))
         common = self.sigma_common_length * unit((m, 1, 1))  # the lasers read long by it
         pivots = home + motor[..., :, None] * direction

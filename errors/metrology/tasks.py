@@ -68,6 +68,11 @@ class TouchPlan:
         """Ball centres (n, 3) m at first contact (zero distance): where the approach is planned to."""
         return self.surface + probe.tip_radius * self.normal
 
+    def start_centres(self, probe: ProbeSpec) -> np.ndarray:
+        """Ball centres (n, 3) m where each probing move starts: the approach distance L before first
+        contact, ``contact - L d`` (the twin's probing move, :mod:`sim.probing`)."""
+        return self.contact_centres(probe) - probe.approach_distance * self.approach
+
     def effective_radii(self, probe: ProbeSpec) -> np.ndarray:
         """``r - p0 + v tau (d . n)`` per touch (n,) m (module docstring)."""
         return probe.tip_radius - probe.pretravel + probe.overtravel * np.sum(self.approach * self.normal, -1)

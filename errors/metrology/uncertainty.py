@@ -31,7 +31,7 @@ from ..montecarlo import numerical_tolerance
 from .knowledge import MachineKnowledge
 from .tasks import Task
 
-__all__ = ["TaskUncertainty", "task_uncertainty", "task_errors", "BLOCK"]
+__all__ = ["TaskUncertainty", "task_uncertainty", "task_errors", "touch_motion", "BLOCK"]
 
 BLOCK = 10_000
 
@@ -71,11 +71,20 @@ class TaskUncertainty:
 
 
 def task_errors(task: Task, knowledge: MachineKnowledge, probe: ProbeSpec, rng: np.random.Generator,
-                trials: int, readings=None) -> np.ndarray:
-    """E = value - true value of ``trials`` simulated measurements of ``task`` (trials,) m."""
+                trials: int, readings=None, motion=None) -> np.ndarray:
+    """E = value - true value of ``trials`` simulated measurements of ``task`` (trials,) m; the motors'
+    directions of motion (``motion``, default :func:`touch_motion`) give the backlash lag's signs."""
     centres = task.plan.recorded_centres(probe)
-    err = knowledge.point_errors(centres, task.plan.approach, rng, trials, readings=readings)
+    if motion is None:
+        motion = touch_motion(task, knowledge, probe)
+    err = knowledge.point_errors(centres, task.plan.approach, rng, trials, readings=readings, motion=motion)
     return task.value(centres + err, probe) - task.true_value
+
+
+def touch_motion(task: Task, knowledge: MachineKnowledge, probe: ProbeSpec) -> np.ndarray:
+    """The motors' directions of motion (n, 3) at the task's touches: from each probing move's start
+    to its recorded centre (:meth:`~.knowledge.MachineKnowledge.motor_motion`)."""
+    return knowledge.motor_motion(task.plan.start_centres(probe), task.plan.recorded_centres(probe))
 
 
 def _stats(e, p):
@@ -98,15 +107,16 @@ def task_uncertainty(task: Task, knowledge: MachineKnowledge, probe: ProbeSpec, 
     if trials is None and not max_trials >= 2 * block:
         raise InputError(f"max_trials must be at least two blocks ({2 * block}), got {max_trials}")
     readings = knowledge.readings(task.plan.recorded_centres(probe))
+    motion = touch_motion(task, knowledge, probe)
     if trials is not None:
-        e = task_errors(task, knowledge, probe, rng, int(trials), readings)
+        e = task_errors(task, knowledge, probe, rng, int(trials), readings, motion)
         mean, u, lo, hi = _stats(e, p)
         h, converged, total = 1, True, int(trials)
     else:
         sums, hist, total, h, converged = np.zeros(2), [], 0, 0, False
         max_blocks = int(max_trials) // int(block)
         while h < max_blocks:
-            e = task_errors(task, knowledge, probe, rng, int(block), readings)
+            e = task_errors(task, knowledge, probe, rng, int(block), readings, motion)
             hist.append(_stats(e, p))
             sums += [np.sum(e), np.sum(e * e)]
             total += len(e)

@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from errors.metrology import (STATES, MachineKnowledge, coverage_check, distance_task, plane_task, sphere_task,
-                              task_uncertainty)
+from errors.metrology import (STATES, MachineKnowledge, backlash_sigmas, coverage_check, distance_task, plane_task,
+                              sphere_task, task_uncertainty)
 from kinematics import Geometry, home_pose
 
 from ..calibration import SimMachine, full_calibration
@@ -200,7 +200,8 @@ def coverage_task(seeds: tuple, job: _Job) -> dict:
                                       rng=np.random.default_rng(cal_seed))
             measuring = cal.geometry
             know = MachineKnowledge.from_calibration(measuring, cal.covariance, sigma_laser=machine.sigma_laser,
-                                                     sigma_encoder=u(t.em), sigma_pretravel=u(t.ep))
+                                                     sigma_pretravel=u(t.ep),
+                                                     **backlash_sigmas(u(t.em), pert.random_share["em"]))
             rng = np.random.default_rng(independent_seeds(mc_seed, 1, si)[0])
         prober = Prober(g, shapes, perturbation=pert, measuring=measuring, pretravel_sigma=u(t.ep),
                         pretravel_distribution=t.distribution, seed=independent_seeds(noise_seed, 1, si)[0])

@@ -24,7 +24,7 @@ import numpy as np
 
 from errors import InputModel, ReadingModel
 from errors.calibration import GEOMETRY_PARAMETER_NAMES, geometry_vector
-from errors.metrology import MachineKnowledge
+from errors.metrology import MachineKnowledge, backlash_sigmas
 from kinematics import MODES, Geometry, load_geometry
 
 from ..exceptions import CalibrationInputError
@@ -117,7 +117,8 @@ class MachineUnderTest:
                        distribution=t.distribution)
         cov = np.asarray(record["covariance"], dtype=float)
         know = MachineKnowledge.from_calibration(calibrated, cov, sigma_laser=float(record["noise"]["sigma_laser_m"]),
-                                                 sigma_encoder=u(t.em), sigma_pretravel=u(t.ep),
+                                                 sigma_pretravel=u(t.ep),
+                                                 **backlash_sigmas(u(t.em), pert.random_share["em"]),
                                                  label=f"calibrated ({calibrated.source or calibrated.name})")
         return cls(nominal, pert, calibrated, u(t.ep), know, int(m["noise_seed"]),
                    f"calibrated machine (Table 1 {m['errors']} values, seed {m.get('seed')})", m["errors"],
