@@ -13,6 +13,10 @@ exact, so the true value is known, in two states:
   each, the master CMM), then measured with its calibrated geometry; U from its own
   calibration's covariance (``trials`` fixed trials per machine and task).
 
+Both knowledges hold the twin's backlash as it is (:mod:`errors.metrology.knowledge`): a lag
+h >= 0 per motor and machine along each motor's motion, its mean corrected (the estimate is the
+measured value less the virtual CMM's mean error), its spread in U.
+
 ``E_n = (estimate - true) / U``; :func:`errors.metrology.coverage_check` asks that the fraction
 with |E_n| <= 1 lie in the binomial 99 % interval about 0.95. :meth:`EnCoverage.rescaled`
 repeats the check with every U scaled (U / 2 must fail).
