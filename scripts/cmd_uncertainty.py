@@ -186,9 +186,11 @@ def _validate(args) -> int:
         print(f"E_n coverage over {machines} machines (Table 1 {args.values} values, seed {args.seed}), "
               f"{res.wall_seconds:.0f} s on {ex.describe()}; |E_n| <= 1 must lie in the binomial 99 % interval "
               "about 0.95")
-        for c in res.checks:
+        for c, d in zip(res.checks, out["en_coverage"]):
+            lo, hi = d["u_ratio_interval99"]
             print(f"  {c.task:<9s} {c.state:<11s} fraction {c.fraction_within:.3f} in [{c.interval99[0]:.3f}, "
                   f"{c.interval99[1]:.3f}]: {'pass' if c.passed else 'FAIL'}   median U "
-                  f"{out['median_U_m'][c.task + '/' + c.state] * 1e6:.3g} um")
+                  f"{out['median_U_m'][c.task + '/' + c.state] * 1e6:.3g} um   rms(error / u) {c.u_ratio:.3f} "
+                  f"(99 % {lo:.3f}-{hi:.3f})")
         print("PASSED" if res.passed else "FAILED")
     return 0 if res.passed else 1

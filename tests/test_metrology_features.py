@@ -17,7 +17,7 @@ import pytest
 import scipy.optimize
 
 from errors import FitError, InputError
-from errors.metrology import (MpeFit, binomial_interval, coverage_check, decide, evaluate_lengths, evaluate_probing,
+from errors.metrology import (MpeFit, binomial_interval, coverage_check, u_ratio_interval, decide, evaluate_lengths, evaluate_probing,
                               hemisphere_directions, iso10360_2_positions, iso10360_5_directions, mpe_fit, mpe_from_um,
                               plane_feature, sphere_feature)
 
@@ -240,3 +240,20 @@ def test_binomial_interval_and_coverage_check():
     assert not big.passed  # an uncertainty three times too large fails too
     with pytest.raises(InputError):
         coverage_check("t", "s", e, np.zeros(400), np.zeros(400))
+
+
+def test_the_u_ratio_interval_covers_at_its_level():
+    """rms(E / u) over N normal errors: its 99 % interval holds the true ratio in 99 % of 4000
+    repetitions (binomial band +- 4 sd), and a check's u_ratio reads a halved u as 2."""
+    rng = np.random.default_rng(8)
+    n, reps, rho = 50, 4000, 1.3
+    r = rho * np.sqrt(np.mean(rng.standard_normal((reps, n)) ** 2, axis=1))
+    lo, hi = u_ratio_interval(1.0, n)  # the interval scales with the observed ratio
+    assert u_ratio_interval(r[0], n) == pytest.approx((lo * r[0], hi * r[0]), rel=1e-12)
+    hits = np.mean((lo * r <= rho) & (rho <= hi * r))
+    assert abs(hits - 0.99) <= 4 * np.sqrt(0.99 * 0.01 / reps)
+    e = rng.normal(0, 1e-6, 400)
+    half = coverage_check("t", "s", e, np.zeros(400), np.full(400, 1e-6)).to_dict()
+    assert half["u_ratio"] == pytest.approx(2.0, rel=0.1) and half["u_ratio_interval99"][0] > 1.7
+    with pytest.raises(InputError):
+        u_ratio_interval(1.0, 0)

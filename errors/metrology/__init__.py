@@ -13,7 +13,7 @@ numpy, scipy and :mod:`kinematics` only (the measuring is done by the twin, :mod
 """
 
 from .artefacts import Shape, box_along, flat, frame_along, gauge_block, sphere_shape, step_gauge
-from .coverage import CoverageCheck, binomial_interval, coverage_check
+from .coverage import CoverageCheck, binomial_interval, coverage_check, u_ratio_interval
 from .features import (PlaneFeature, SphereFeature, bidirectional_distance, check_sphere_points, plane_feature,
                        sphere_feature)
 from .iso10360 import (Decision, LengthEvaluation, MpeFit, ProbingEvaluation, decide, evaluate_lengths,
@@ -26,7 +26,7 @@ from .uncertainty import BLOCK, TaskUncertainty, task_errors, task_uncertainty, 
 
 __all__ = [
     "Shape", "box_along", "flat", "frame_along", "gauge_block", "sphere_shape", "step_gauge",
-    "CoverageCheck", "binomial_interval", "coverage_check",
+    "CoverageCheck", "binomial_interval", "coverage_check", "u_ratio_interval",
     "PlaneFeature", "SphereFeature", "bidirectional_distance", "check_sphere_points", "plane_feature",
     "sphere_feature",
     "Decision", "LengthEvaluation", "MpeFit", "ProbingEvaluation", "decide", "evaluate_lengths",

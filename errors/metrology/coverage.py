@@ -5,6 +5,10 @@ virtual CMM's expanded uncertainty (k = 2) for that machine's state of knowledge
 statement, the number of machines with ``|E_n| <= 1`` is Binomial(N, 0.95); the check passes when
 the observed fraction lies in that distribution's central 99 % interval
 (:func:`binomial_interval`): too few inside means U is too small, too many that it is too large.
+
+Beside the verdict, the scale of u itself: ``u_ratio = rms(2 E_n)``, the rms of the errors in
+units of u = U / 2 (1 for an exact u), and its 99 % interval (:func:`u_ratio_interval`: for
+normal errors N u_ratio^2 / rho^2 is chi-square with N degrees of freedom, rho the true ratio).
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import numpy as np
 
 from ..exceptions import InputError
 
-__all__ = ["binomial_interval", "CoverageCheck", "coverage_check"]
+__all__ = ["binomial_interval", "u_ratio_interval", "CoverageCheck", "coverage_check"]
 
 
 def binomial_interval(n: int, p: float = 0.95, level: float = 0.99) -> tuple:
@@ -26,6 +30,17 @@ def binomial_interval(n: int, p: float = 0.95, level: float = 0.99) -> tuple:
     from scipy import stats  # here: scipy.stats takes longer to import than a command's bad input to report
 
     return float(stats.binom.ppf(a, n, p) / n), float(stats.binom.ppf(1.0 - a, n, p) / n)
+
+
+def u_ratio_interval(ratio: float, n: int, level: float = 0.99) -> tuple:
+    """The ``level`` interval of the true rms ratio of errors to u given the observed ``ratio`` over
+    ``n`` normal errors (module docstring): (lo, hi)."""
+    if not (isinstance(n, (int, np.integer)) and n >= 1):
+        raise InputError(f"need at least one machine, got {n!r}")
+    from scipy import stats
+
+    a = (1.0 - level) / 2.0
+    return (float(ratio * np.sqrt(n / stats.chi2.ppf(1.0 - a, n))), float(ratio * np.sqrt(n / stats.chi2.ppf(a, n))))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -44,8 +59,14 @@ class CoverageCheck:
     def machines(self) -> int:
         return int(len(self.en))
 
+    @property
+    def u_ratio(self) -> float:
+        """rms of the errors in units of u = U / 2 (module docstring)."""
+        return float(2.0 * np.sqrt(np.mean(self.en ** 2)))
+
     def to_dict(self) -> dict:
         return {"task": self.task, "state": self.state, "machines": self.machines,
+                "u_ratio": self.u_ratio, "u_ratio_interval99": list(u_ratio_interval(self.u_ratio, self.machines)),
                 "fraction_within": self.fraction_within, "interval99": list(self.interval99),
                 "passed": self.passed, "en_max": float(np.max(np.abs(self.en))),
                 "en_rms": float(np.sqrt(np.mean(self.en ** 2))),
