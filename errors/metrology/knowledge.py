@@ -50,7 +50,7 @@ for the normal table, sqrt(3)/2 times it for the uniform one) is the correction 
 applies (:mod:`.uncertainty`: the estimate is the measured value less the mean error), and the
 spread of h about its mean (and its correlation over the touches, one h for all) is in u. A
 zero-mean per-reading noise of rms u(em) in its place leaves the mean lag uncorrected (a bias of
-the sphere's diameter, -0.55 um with the actual values, about 0.05 u) and averages the lag down
+the sphere's diameter, -0.56 um with the actual values, 0.06 u) and averages the lag down
 over touches where it is common (the plane's, all approached downwards).
 
 The inputs are drawn with these standard deviations from the Table 1 column's
