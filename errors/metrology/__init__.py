@@ -13,26 +13,28 @@ numpy, scipy and :mod:`kinematics` only (the measuring is done by the twin, :mod
 """
 
 from .artefacts import Shape, box_along, flat, frame_along, gauge_block, sphere_shape, step_gauge
-from .coverage import CoverageCheck, binomial_interval, coverage_check
+from .coverage import CoverageCheck, binomial_interval, coverage_check, u_ratio_interval
 from .features import (PlaneFeature, SphereFeature, bidirectional_distance, check_sphere_points, plane_feature,
                        sphere_feature)
 from .iso10360 import (Decision, LengthEvaluation, MpeFit, ProbingEvaluation, decide, evaluate_lengths,
                        evaluate_probing, length_test_uncertainty, mpe_fit, mpe_from_um)
-from .knowledge import DEFAULT_LASER_RANDOM_SHARE, STATES, MachineKnowledge
+from .knowledge import (DEFAULT_BACKLASH_RANDOM_SHARE, DEFAULT_LASER_RANDOM_SHARE, MOTION_STEP, STATES,
+                        MachineKnowledge, backlash_sigmas)
 from .layouts import REPEATS, LengthPosition, hemisphere_directions, iso10360_2_positions, iso10360_5_directions, sphere_directions
 from .tasks import TASKS, Task, TouchPlan, distance_task, plane_task, sphere_task
-from .uncertainty import BLOCK, TaskUncertainty, task_errors, task_uncertainty
+from .uncertainty import BLOCK, TaskUncertainty, task_errors, task_uncertainty, touch_motion
 
 __all__ = [
     "Shape", "box_along", "flat", "frame_along", "gauge_block", "sphere_shape", "step_gauge",
-    "CoverageCheck", "binomial_interval", "coverage_check",
+    "CoverageCheck", "binomial_interval", "coverage_check", "u_ratio_interval",
     "PlaneFeature", "SphereFeature", "bidirectional_distance", "check_sphere_points", "plane_feature",
     "sphere_feature",
     "Decision", "LengthEvaluation", "MpeFit", "ProbingEvaluation", "decide", "evaluate_lengths",
     "evaluate_probing", "length_test_uncertainty", "mpe_fit", "mpe_from_um",
-    "DEFAULT_LASER_RANDOM_SHARE", "STATES", "MachineKnowledge",
+    "DEFAULT_BACKLASH_RANDOM_SHARE", "DEFAULT_LASER_RANDOM_SHARE", "MOTION_STEP", "STATES", "MachineKnowledge",
+    "backlash_sigmas",
     "REPEATS", "LengthPosition", "hemisphere_directions", "iso10360_2_positions", "iso10360_5_directions",
     "sphere_directions",
     "TASKS", "Task", "TouchPlan", "distance_task", "plane_task", "sphere_task",
-    "BLOCK", "TaskUncertainty", "task_errors", "task_uncertainty",
+    "BLOCK", "TaskUncertainty", "task_errors", "task_uncertainty", "touch_motion",
 ]

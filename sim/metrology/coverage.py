@@ -13,6 +13,10 @@ exact, so the true value is known, in two states:
   each, the master CMM), then measured with its calibrated geometry; U from its own
   calibration's covariance (``trials`` fixed trials per machine and task).
 
+Both knowledges hold the twin's backlash as it is (:mod:`errors.metrology.knowledge`): a lag
+h >= 0 per motor and machine along each motor's motion, its mean corrected (the estimate is the
+measured value less the virtual CMM's mean error), its spread in U.
+
 ``E_n = (estimate - true) / U``; :func:`errors.metrology.coverage_check` asks that the fraction
 with |E_n| <= 1 lie in the binomial 99 % interval about 0.95. :meth:`EnCoverage.rescaled`
 repeats the check with every U scaled (U / 2 must fail).
@@ -25,8 +29,8 @@ import time
 
 import numpy as np
 
-from errors.metrology import (STATES, MachineKnowledge, coverage_check, distance_task, plane_task, sphere_task,
-                              task_uncertainty)
+from errors.metrology import (STATES, MachineKnowledge, backlash_sigmas, coverage_check, distance_task, plane_task,
+                              sphere_task, task_uncertainty)
 from kinematics import Geometry, home_pose
 
 from ..calibration import SimMachine, full_calibration
@@ -200,7 +204,8 @@ def coverage_task(seeds: tuple, job: _Job) -> dict:
                                       rng=np.random.default_rng(cal_seed))
             measuring = cal.geometry
             know = MachineKnowledge.from_calibration(measuring, cal.covariance, sigma_laser=machine.sigma_laser,
-                                                     sigma_encoder=u(t.em), sigma_pretravel=u(t.ep))
+                                                     sigma_pretravel=u(t.ep),
+                                                     **backlash_sigmas(u(t.em), pert.random_share["em"]))
             rng = np.random.default_rng(independent_seeds(mc_seed, 1, si)[0])
         prober = Prober(g, shapes, perturbation=pert, measuring=measuring, pretravel_sigma=u(t.ep),
                         pretravel_distribution=t.distribution, seed=independent_seeds(noise_seed, 1, si)[0])
