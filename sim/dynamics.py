@@ -199,7 +199,7 @@ def _springs(vm):
     """The :class:`FrameSprings` of an elastic machine (None: the rigid frame), set to its state."""
     import mujoco
 
-    if vm._layout.elastic is None:
+    if not getattr(vm, "elastic", False):  # the rigid frame (the reference machine has no springs either)
         return None
     springs = vm.__dict__.get("_frame_springs")
     if springs is None:  # one per machine (its settings and model are fixed)
