@@ -17,7 +17,7 @@ Sections (SI; a key's unit is in its name)::
     [frame.stylus]  material, mass_kg, com_m, cte_per_K
     [frame.damping] structural_damping_ratio
     [bearings]      enabled, runner_radial_stiffness_N_m, joint_radial_stiffness_N_m
-    [parts]         runner_mass_kg, carriage_mass_kg, laser_setback_m (laser origin below the
+    [parts]         runner_mass_kg, runner_inertia_kg_m2, carriage_mass_kg, laser_setback_m (laser origin below the
                     pivot along the leg), guide_anchor_m (the guides' fixed end on the base,
                     below the pivots' home height)
     [thermal]       reference_temperature_K, base_cte_per_K, guide_cte_per_K,
@@ -48,7 +48,7 @@ PHYSICS_SECTIONS = {
     "frame.stylus": {"material", "mass_kg", "com_m", "cte_per_K"},
     "frame.damping": {"structural_damping_ratio"},
     "bearings": {"enabled", "runner_radial_stiffness_N_m", "joint_radial_stiffness_N_m"},
-    "parts": {"runner_mass_kg", "carriage_mass_kg", "laser_setback_m", "guide_anchor_m"},
+    "parts": {"runner_mass_kg", "runner_inertia_kg_m2", "carriage_mass_kg", "laser_setback_m", "guide_anchor_m"},
     "thermal": {"reference_temperature_K", "base_cte_per_K", "guide_cte_per_K", "laser_mount_cte_per_K",
                 "offset_epsilon_K", "gradient_epsilon_K_per_m"},
 }
@@ -229,6 +229,7 @@ class Physics:
     structural_damping_ratio: float
     bearings: Bearings
     runner_mass: float
+    runner_inertia: float
     carriage_mass: float
     laser_setback: float
     guide_anchor: float
@@ -284,6 +285,7 @@ def physics_from_dict(data: Mapping) -> Physics:
                       gradient_epsilon=_number(data, "thermal.gradient_epsilon_K_per_m", nonnegative=True))
     return Physics(legs=legs, hub=hub, stylus=stylus, structural_damping_ratio=damping, bearings=bearings,
                    runner_mass=_number(data, "parts.runner_mass_kg", positive=True),
+                   runner_inertia=_number(data, "parts.runner_inertia_kg_m2", positive=True),
                    carriage_mass=_number(data, "parts.carriage_mass_kg", positive=True),
                    laser_setback=_number(data, "parts.laser_setback_m", positive=True),
                    guide_anchor=_number(data, "parts.guide_anchor_m", positive=True),
@@ -335,6 +337,7 @@ def physics_to_toml(p: Physics) -> list:
         "",
         "[parts]",
         f"runner_mass_kg = {_f(p.runner_mass)}",
+        f"runner_inertia_kg_m2 = {_f(p.runner_inertia)}",
         f"carriage_mass_kg = {_f(p.carriage_mass)}",
         f"laser_setback_m = {_f(p.laser_setback)}",
         f"guide_anchor_m = {_f(p.guide_anchor)}",

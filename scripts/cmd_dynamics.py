@@ -127,6 +127,10 @@ def _frame_modes(g, poses):
 
 
 def run_modes(args) -> int:
+    if args.rrd and args.frame == "elastic":
+        raise UsageError("--rrd draws the modes of the servo-held rigid mechanism (its pivots move as the tip's shape "
+                         "through the motors' Jacobian); the elastic twin's modes bend the legs with the motors "
+                         "nearly held: use --frame rigid for the recording")
     g = load(args)
     with Outputs() as outputs:
         png = outputs.file(args.png, "--png") if args.png else None
@@ -417,30 +421,22 @@ def _reversal(args, g, record: bool = False):
 # ---- the elastic twin: its coupled modes, the speed study, the envelope ------------------------------
 
 def _coupled(g, settings, vm, pose, twin, map_motors=None) -> dict:
-    """The elastic twin's modes against the coupled closed forms (``errors.coupled_modes``): the
-    legs as Ritz beams (the independent model) and as the twin's hinged bars."""
+    """The elastic twin's modes against the coupled closed forms (``sim.coupled_closed_form``: the
+    frame on the servo-held motors with the twin's masses and inertias): the legs as Ritz beams
+    (the independent model) and as the twin's hinged bars."""
     import kinematics as kin
-    from errors import FrameModel, coupled_modes
-    from sim import FrameSprings
-
-    frame = FrameModel.from_geometry(g, bearings=vm.template.bearings)
-    beta = FrameSprings(vm).beta
-    p = g.physics
-
-    def model(legs, ps):
-        return coupled_modes(frame, ps, g.motor_direction, motor_mass=settings.armature + p.carriage_mass,
-                             runner_mass=p.runner_mass, kp=settings.motor_kp, kv=settings.motor_kv,
-                             structural_damping=beta, legs=legs)
+    from sim import coupled_closed_form
 
     out = {}
     f = twin.frequencies_hz[:6]
     for legs, text in (("ritz", "legs as Ritz beams"), ("hinge", "legs as the twin's hinged bars")):
-        c = model(legs, pose)
+        c = coupled_closed_form(vm, settings, pose, legs)
         out[legs] = {"model": text, "frequencies_hz": c.frequencies[:6].tolist(),
                      "damping_ratios": c.damping_ratios[:6].tolist(),
                      "relative_difference": (c.frequencies[:len(f)] / f[:len(c.frequencies)] - 1).tolist()}
     if map_motors is not None:
-        out["map_ritz_first_hz"] = [float(model("ritz", kin.forward(g, z)).frequencies[0]) for z in map_motors]
+        out["map_ritz_first_hz"] = [float(coupled_closed_form(vm, settings, kin.forward(g, z), "ritz").frequencies[0])
+                                    for z in map_motors]
     return out
 
 
@@ -621,22 +617,24 @@ def _limit(xs, errors, threshold):
 
 
 def _move_errors(args, g, vm, settings, accels):
-    """10 mm moves along x through home with 0.2 s sin^2 ramps at peak accelerations ``accels``
-    (the cruise speed 2 a T / pi, 50 ms at it): each move's largest dynamic error while moving."""
+    """Moves along x through home with 0.2 s sin^2 ramps at peak accelerations ``accels`` (the
+    cruise speed 2 a T / pi, 50 ms at it: the move's length v (T + 50 ms), 32 mm at 1 m/s^2,
+    proportional to a): each move's largest dynamic error while moving, and the moves' lengths."""
     import kinematics as kin
     from sim import dynamic_error, move_trajectory, run_trajectory
 
     dt, ramp = settings.timestep, 0.2
     home = kin.home_pose(g).tip
-    out = []
+    out, lengths = [], []
     for a in accels:
         v = 2 * a * ramp / math.pi
         length = v * (ramp + 0.05)
+        lengths.append(length)
         tr = move_trajectory(g, home - [length / 2, 0, 0], home + [length / 2, 0, 0], v, dt, ramp=ramp, dwell=0.02)
         kin.inverse(g, tr.tips[[0, -1]])
         run = run_trajectory(vm, tr, noise=False)
         out.append(dynamic_error(vm, run, mode=args.mode).summary()["max_dynamic_error_m"])
-    return np.array(out)
+    return np.array(out), lengths
 
 
 def _wait(args, g, vm, settings, thresholds):
@@ -722,7 +720,7 @@ def _envelope(args, g):
     with _MujocoWarningsAsErrors():
         rows, _ = _scan(args, g, vm, settings, speeds, progress)
         scan = np.max([rows[k]["cruise_max_dynamic_error_m"] for k in args.trajectories], axis=0)
-        moves = _move_errors(args, g, vm, settings, accels)
+        moves, move_lengths = _move_errors(args, g, vm, settings, accels)
         move, waits, (run, events) = _wait(args, g, vm, settings, thresholds)
     progress.close()
     tables = {}
@@ -733,10 +731,10 @@ def _envelope(args, g):
                      "acceleration_limit_m_s2": amax, "acceleration_limit_bound": ab, "wait_after_move_s": wait}
     out = {"mode": args.mode, "frame": args.frame, "fraction": args.fraction, "tables": tables,
            "speeds_m_s": speeds, "scan_cruise_max_dynamic_error_m": scan.tolist(), "accelerations_m_s2": accels,
-           "move_max_dynamic_error_m": moves.tolist(), "wait_move": move, "integrator": settings.integrator,
+           "move_max_dynamic_error_m": moves.tolist(), "move_lengths_m": move_lengths, "wait_move": move, "integrator": settings.integrator,
            "timestep_s": settings.timestep,
            "definition": "am_sigma_m: the AM's smallest per-axis sigma over the 30 points (Table 1 column); the speed "
-                         "limit from the scans' cruise (line and arc), the acceleration limit from 10 mm-class moves "
-                         "with 0.2 s sin^2 ramps; bound 'above': no scanned value failed (the limit is at least it), "
+                         "limit from the scans' cruise (line and arc), the acceleration limit from moves "
+                         "with 0.2 s sin^2 ramps and 50 ms at the cruise speed (move_lengths_m); bound 'above': no scanned value failed (the limit is at least it), "
                          "'below': the smallest failed"}
     return out, (run, vm, events)

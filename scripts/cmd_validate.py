@@ -41,8 +41,8 @@ def register(sub) -> None:
                         "temperature field from the thermal epsilons; the AM the same sources)")
     p.add_argument("--elastic-machines", type=int_at_least(0), default=None, metavar="M",
                    help="machines of each ensemble on the elastic-thermal twin (with --sources all; default "
-                        "sim.validation.ELASTIC_MACHINES = 200, a reduced run: its equilibria cost ~4x the rigid "
-                        "twin's loop closures; 500 for the full one; 0 leaves them out)")
+                        "sim.validation.ELASTIC_MACHINES = 200 or --machines if fewer, a reduced run: its equilibria "
+                        "cost ~4x the rigid twin's loop closures; 500 for the full one; 0 leaves them out)")
     p.add_argument("--json", action="store_true", help="print validation.json on stdout too")
     add_executor_arguments(p)
     p.set_defaults(run=run)
@@ -92,7 +92,7 @@ def run(args) -> int:
                                 configurations=args.configurations, mc_trials=args.mc, modes=modes,
                                 executor=parallel, progress=progress, points30=p30_task,
                                 en_machines=args.en_machines, sources=args.sources,
-                                elastic_machines=ELASTIC_MACHINES if args.elastic_machines is None
+                                elastic_machines=min(ELASTIC_MACHINES, args.machines) if args.elastic_machines is None
                                 else args.elastic_machines)
         ws = ws_task.result() if ws_task is not None else compute_workspace(
             g, progress=lambda d, t: progress("workspace (Fig 10)", d, t))

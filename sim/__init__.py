@@ -27,8 +27,8 @@ check of the analytic model against the physics) and :mod:`sim.calibration` (the
 procedure on the twin). Importing sim loads mujoco (rerun only when a recording is written).
 """
 
-from .dynamics import (REVERSAL_RAMP, DynamicError, DynamicRun, FrameSprings, TwinModes, dynamic_error, linear_modes,
-                       mechanism_inertia, path_load, reversal, run_trajectory, servo_commands, settle_time,
+from .dynamics import (REVERSAL_RAMP, DynamicError, DynamicRun, FrameSprings, TwinModes, coupled_closed_form,
+                       dynamic_error, linear_modes, mechanism_inertia, path_load, reversal, run_trajectory, servo_commands, settle_time,
                        static_load)
 from .exceptions import (CalibrationInputError, ProjectionFailed, SimError, SimInputError, SimulationWarning,
                          UnknownElement)
@@ -51,7 +51,7 @@ from .trajectories import build as build_trajectory
 
 __all__ = [
     "DynamicError", "DynamicRun", "FrameSprings", "TwinModes", "dynamic_error", "linear_modes", "path_load", "reversal",
-    "REVERSAL_RAMP", "run_trajectory", "servo_commands", "settle_time", "static_load", "mechanism_inertia",
+    "REVERSAL_RAMP", "run_trajectory", "servo_commands", "settle_time", "static_load", "mechanism_inertia", "coupled_closed_form",
     "CalibrationInputError", "ProjectionFailed", "SimError", "SimInputError", "SimulationWarning", "UnknownElement",
     "Executor", "SchedulerUnreachable", "chunks", "default_workers", "executor", "task_seeds",
     "FAULTS", "Fault", "apply_to_readings", "measure_with_fault",

@@ -35,7 +35,7 @@ from .trajectories import Trajectory
 
 __all__ = ["DynamicRun", "run_trajectory", "servo_commands", "static_load", "path_load", "LOAD_KNOTS", "WARNING_NAMES",
            "TwinModes", "linear_modes", "FrameSprings", "DynamicError", "dynamic_error", "settle_time", "reversal",
-           "REVERSAL_RAMP", "mechanism_inertia"]
+           "REVERSAL_RAMP", "mechanism_inertia", "coupled_closed_form"]
 
 
 def _warning_names():
@@ -586,6 +586,9 @@ def mechanism_inertia(vm: VirtualMachine, motors) -> tuple[np.ndarray, np.ndarra
     z = np.asarray(motors, float)
     if z.shape != (3,) or not np.all(np.isfinite(z)):
         raise SimInputError(f"motors must be a finite 3-vector, got {motors!r}")
+    if getattr(vm, "elastic", False):
+        raise SimInputError("mechanism_inertia reflects a rigid frame's inertia onto the motors (the loops fix its "
+                            "DOFs); the elastic frame's bending DOFs are not fixed by them: use frame='rigid'")
     m, d = vm.model, vm.data
     vm.reset()
     vm.measure(z, random=False, approach=1)
@@ -743,3 +746,27 @@ def dynamic_error(vm: VirtualMachine, run: DynamicRun, *, mode: str = "encoder",
     return DynamicError(index=idx[k], times=run.times[idx[k]], error=err[k], quasi_static_error=qerr[k],
                         dynamic=err[k] - qerr[k] - offset, deflection=(run.tip_true[idx] - qs.tip_true)[k],
                         rest_offset=offset, mode=mode)
+
+
+def coupled_closed_form(vm: VirtualMachine, settings, pose, legs: str = "ritz", **overrides):
+    """The closed form of the elastic twin's modes at ``pose`` (``errors.coupled_modes``: the frame
+    on the servo-held motors) with the twin's own inputs: the loops' gains of ``settings``, the
+    motors' and runners' masses and the runners' inertia from the machine file, the hub's inertia
+    as the MJCF writes it (:func:`sim.elastic.mass_properties`), the structural damping of
+    :class:`FrameSprings`; ``legs`` "ritz" (the independent model) or "hinge" (the twin's hinged
+    bars); ``overrides`` replace any of :func:`errors.coupled_modes`' keywords (e.g.
+    ``stiffness_factor``, ``kp``)."""
+    from errors import FrameModel, coupled_modes
+
+    from .elastic import mass_properties
+
+    g = vm.geometry
+    h = np.array(mass_properties(g).hub_inertia)
+    hub = np.array([[h[0], h[3], h[4]], [h[3], h[1], h[5]], [h[4], h[5], h[2]]])
+    p = g.physics
+    args = dict(motor_mass=settings.armature + p.carriage_mass, runner_mass=p.runner_mass, kp=settings.motor_kp,
+                kv=settings.motor_kv, structural_damping=FrameSprings(vm).beta, legs=legs, hub_inertia=hub,
+                runner_inertia=p.runner_inertia)
+    args.update(overrides)
+    frame = FrameModel.from_geometry(g, bearings=vm.template.bearings)
+    return coupled_modes(frame, pose, g.motor_direction, **args)

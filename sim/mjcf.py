@@ -332,7 +332,7 @@ def machine_xml(geometry: Geometry, settings: ModelSettings = ModelSettings()) -
             f'        <geom name="leg_{leg}" type="mesh" mesh="leg" material="frame"/>',
             f'        <geom name="reflector_{leg}" class="reflector" pos="0 0 {_f(t0 - REFLECTOR_HALF)}"/>',
             f'        <body name="runner_{leg}" pos="0 0 {_f(lengths[i])}">',
-            f'          <inertial pos="0 0 0" mass="{_f(phys.runner_mass)}" diaginertia="1e-4 1e-4 1e-4"/>',
+            f'          <inertial pos="0 0 0" mass="{_f(phys.runner_mass)}" diaginertia="{_v([phys.runner_inertia] * 3)}"/>',
             f'          <joint name="slide_{leg}" class="runner"/>',
         ]
         if bearing_k > 0:

@@ -155,6 +155,13 @@ def test_bad_input():
         fused_calibrate(NOMINAL, data, fixed=["bogus"])
     with pytest.raises(IdentificationError, match="states"):
         fused_residuals(NOMINAL, data, z[:4])
+    # self-calibration with nothing held: the readings do not see the rigid motions, a named error
+    # before any fit (not the fit wandering off to a machine with no solution)
+    selfdata = _data(NOMINAL, _poses(20, 12))
+    with pytest.raises(IdentificationError, match="identify only"):
+        fused_calibrate(NOMINAL, selfdata, reference=False, fixed=())
+    held = fused_identifiability(NOMINAL, selfdata, reference=False).fixed
+    assert np.isfinite(fused_calibrate(NOMINAL, selfdata, reference=False, fixed=held).chi2_per_dof)
     with pytest.raises(IdentificationError, match="sigmas"):
         CalibrationData(z, z, z, 1e-6, 1e-6, -1.0)
 

@@ -9,16 +9,14 @@ import numpy as np
 import pytest
 
 import kinematics as kin
-from errors import FrameModel, coupled_modes, dynamic_error_model
-from sim import (FrameSprings, ModelSettings, SimulationWarning, Trajectory, VirtualMachine, dynamic_error,
-                 linear_modes, run_trajectory, scan_trajectory)
+from errors import FrameModel, dynamic_error_model
+from sim import (FrameSprings, ModelSettings, SimulationWarning, Trajectory, VirtualMachine, coupled_closed_form,
+                 dynamic_error, linear_modes, run_trajectory, scan_trajectory)
 from sim.dynamics import _springs
-from sim.elastic import mass_properties
 
 G = kin.load_geometry()
 HOME = kin.home_pose(G).tip
 DT = G.dynamics.integration.timestep
-RUNNER_INERTIA = 1e-4  # kg m^2 about each axis, as the MJCF writes the runners
 
 
 def _hold(dt, seconds, tip=HOME):
@@ -108,18 +106,8 @@ def test_the_energy_of_the_elastic_machines_free_motion():
     assert abs(drift[DT / 2, tc] / drift[DT, tc] - 1) < 0.1  # the loops', not the integrator's
 
 
-def _hub_inertia():
-    mp = mass_properties(G)
-    h = np.array(mp.hub_inertia)
-    return np.array([[h[0], h[3], h[4]], [h[3], h[1], h[5]], [h[4], h[5], h[2]]])
-
-
 def _closed_form(s, vm, z, legs, **kw):
-    args = dict(motor_mass=s.armature + G.physics.carriage_mass, runner_mass=G.physics.runner_mass, kp=s.motor_kp,
-                kv=s.motor_kv, structural_damping=FrameSprings(vm).beta, legs=legs, hub_inertia=_hub_inertia(),
-                runner_inertia=RUNNER_INERTIA)
-    args.update(kw)
-    return coupled_modes(FrameModel.from_geometry(G), kin.forward(G, z), G.motor_direction, **args)
+    return coupled_closed_form(vm, s, kin.forward(G, z), legs, **kw)
 
 
 @pytest.fixture(scope="module")

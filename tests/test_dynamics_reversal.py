@@ -111,3 +111,16 @@ def test_the_backlash_closed_form():
                                          inertial_load=0.4 * q), r, atol=1e-20)
     with pytest.raises(InputError, match="gap"):
         backlash_reversal(G, pose, [0.0, 1.0, 0.0], -1e-6, np.zeros(3), c)
+
+
+def test_the_mechanisms_inertia_refuses_the_elastic_frame():
+    """The loops fix a rigid frame's DOFs, not the elastic frame's bending: a named error, not
+    numpy's (and so the model-feedforward reversal on an elastic machine)."""
+    from sim import SimInputError, mechanism_inertia
+
+    s = ModelSettings.from_geometry(G)
+    with pytest.raises(SimInputError, match="elastic"):
+        mechanism_inertia(VirtualMachine(G, settings=s, frame="elastic"), POSE.motors)
+    inertia, damping = mechanism_inertia(VirtualMachine(G, settings=s), POSE.motors)
+    assert inertia.shape == damping.shape == (3, 3)
+    assert np.allclose(inertia, inertia.T) and np.all(np.linalg.eigvalsh(inertia) > 0)

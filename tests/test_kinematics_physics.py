@@ -60,6 +60,7 @@ def test_physics_round_trips_through_the_machine_file():
     ("frame.legs.youngs_modulus_epsilon_rel", 1.0, "frame.legs.youngs_modulus_epsilon_rel"),  # a relative error < 1
     ("frame.legs.wall_epsilon_m", 0.003, "frame.legs.wall_epsilon_m"),  # not below the wall
     ("parts.runner_mass_kg", 0.0, "parts.runner_mass_kg"),
+    ("parts.runner_inertia_kg_m2", -1e-4, "parts.runner_inertia_kg_m2"),
 ])
 def test_bad_physics_raises_config_error_naming_the_key(path, value, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")) as info:

@@ -201,6 +201,16 @@ def fused_calibrate(prior: Geometry, data: CalibrationData, *, reference: bool =
         return out.reshape(n * k, -1)
 
     x0 = np.concatenate([np.zeros(nf), np.asarray(data.encoders, float).ravel()])
+    if fixed is not None and nf:  # a caller's choice: the free parameters must be identifiable (as analyse judges)
+        g0, bore0, z0 = at(x0)
+        _, jt0, jz0 = fused_residuals(g0, data, z0, reference=reference, bore=bore0)
+        sv = np.linalg.svd(_reduced(jt0 * w[:, None] / scale, jz0 * w[:, None]).reshape(n * k, -1)[:, free],
+                           compute_uv=False)
+        rank = int(np.sum(sv > max(rtol * sv[0], 1.0 / max_sigma)))
+        if rank < nf:
+            raise IdentificationError(f"with {sorted(fix)} held, {nf} parameters are free but these equations identify "
+                                      f"only {rank} combinations of them; hold at least {ident.fixed} (the "
+                                      f"unidentifiable ones fused_identifiability finds) or as many others")
     sol = scipy.optimize.least_squares(fun, x0, jac=jac, method="lm", x_scale="jac",
                                        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200)
     g, b, z = at(sol.x)

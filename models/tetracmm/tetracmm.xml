@@ -80,7 +80,7 @@
         <geom name="leg_a" type="mesh" mesh="leg" material="frame"/>
         <geom name="reflector_a" class="reflector" pos="0 0 0.253047"/>
         <body name="runner_a" pos="0 0 0.42499999999999977">
-          <inertial pos="0 0 0" mass="0.15" diaginertia="1e-4 1e-4 1e-4"/>
+          <inertial pos="0 0 0" mass="0.15" diaginertia="0.0001 0.0001 0.0001"/>
           <joint name="slide_a" class="runner"/>
           <joint name="bear_a_x" type="slide" axis="1 0 0" stiffness="14285714.285714287"/>
           <joint name="bear_a_y" type="slide" axis="0 1 0" stiffness="14285714.285714287"/>
@@ -97,7 +97,7 @@
         <geom name="leg_b" type="mesh" mesh="leg" material="frame"/>
         <geom name="reflector_b" class="reflector" pos="0 0 0.248906"/>
         <body name="runner_b" pos="0 0 0.42500000000000004">
-          <inertial pos="0 0 0" mass="0.15" diaginertia="1e-4 1e-4 1e-4"/>
+          <inertial pos="0 0 0" mass="0.15" diaginertia="0.0001 0.0001 0.0001"/>
           <joint name="slide_b" class="runner"/>
           <joint name="bear_b_x" type="slide" axis="1 0 0" stiffness="14285714.285714287"/>
           <joint name="bear_b_y" type="slide" axis="0 1 0" stiffness="14285714.285714287"/>
@@ -114,7 +114,7 @@
         <geom name="leg_c" type="mesh" mesh="leg" material="frame"/>
         <geom name="reflector_c" class="reflector" pos="0 0 0.24840199999999998"/>
         <body name="runner_c" pos="0 0 0.42500000000000004">
-          <inertial pos="0 0 0" mass="0.15" diaginertia="1e-4 1e-4 1e-4"/>
+          <inertial pos="0 0 0" mass="0.15" diaginertia="0.0001 0.0001 0.0001"/>
           <joint name="slide_c" class="runner"/>
           <joint name="bear_c_x" type="slide" axis="1 0 0" stiffness="14285714.285714287"/>
           <joint name="bear_c_y" type="slide" axis="0 1 0" stiffness="14285714.285714287"/>
