@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import UsageError, dump_json, finite_float, load
+from .common import UsageError, dump_json, finite_float, home_plane_grid, load
 from .outputs import Outputs
 
-__all__ = ["register", "run", "MAP_HALF_WIDTH"]
+__all__ = ["register", "run"]
 
-MAP_HALF_WIDTH = 0.100  # m, the map's square about the home tip (the workspace's footprint there, Fig 10)
 
 
 def register(sub) -> None:
@@ -41,22 +40,6 @@ def _force(args, g):
     return np.array([0.0, 0.0, g.probe.probing_force])
 
 
-def _grid(g, pitch):
-    """The map's reachable grid points at the home height: (m, 3) tips, (m, 3) motors, the axes."""
-    from kinematics import forward, home_pose, inverse, limit_violations
-
-    c = home_pose(g).tip
-    ticks = np.arange(-MAP_HALF_WIDTH, MAP_HALF_WIDTH + pitch / 2, pitch)
-    xx, yy = np.meshgrid(c[0] + ticks, c[1] + ticks, indexing="ij")
-    tips = np.stack([xx.ravel(), yy.ravel(), np.full(xx.size, c[2])], axis=-1)
-    z, ok = inverse(g, tips, strict=False, check_limits=False)
-    ok = np.asarray(ok, bool) & np.all(np.isfinite(z), axis=-1)
-    pose = forward(g, np.where(ok[:, None], z, 0.0), strict=False, check_limits=False)
-    ok &= ~np.any(np.stack(list(limit_violations(g, pose).values())), axis=0)
-    ok &= np.linalg.norm(np.where(ok[:, None], pose.tip - tips, 0.0), axis=-1) < 1e-9
-    return tips, z, ok, c[0] + ticks, c[1] + ticks
-
-
 def run(args) -> int:
     from kinematics import measuring_points
     from errors import relative_difference
@@ -77,7 +60,7 @@ def run(args) -> int:
         s = compliance_survey(g, inverse(g, points), force=force, bearings=args.bearings)
         survey_map = None
         if png is not None:
-            tips, z, ok, xs, ys = _grid(g, args.map_pitch_mm * 1e-3)
+            tips, z, ok, xs, ys = home_plane_grid(g, args.map_pitch_mm * 1e-3)
             m = compliance_survey(g, z[ok], force=force, bearings=args.bearings)
             survey_map = (tips, ok, xs, ys, m)
             from .figures_compliance import compliance_map_figure

@@ -55,7 +55,10 @@ def register(sub) -> None:
     m = studies.add_parser("modes", help="natural frequencies, damping ratios and mode shapes at a pose")
     m.add_argument("--at", type=finite_float, nargs=3, metavar=("X", "Y", "Z"), default=None,
                    help="tip position in mm (default: home)")
-    m.add_argument("--map", action="store_true", help="the first frequency at the 30 measuring points")
+    m.add_argument("--map", action="store_true",
+                   help="the first frequency at the 30 measuring points and over the xy plane at the home height")
+    m.add_argument("--map-pitch-mm", type=finite_float, default=20.0, metavar="MM",
+                   help="grid pitch of the workspace map in mm (default 20; with --map)")
     m.add_argument("--png", metavar="FILE", help="write the frequencies (and, with --map, the map)")
     m.add_argument("--rrd", metavar="FILE", help="write a Rerun recording of the mode shapes, animated")
     m.add_argument("--json", action="store_true", help="JSON in SI units")
@@ -127,6 +130,8 @@ def _frame_modes(g, poses):
 
 
 def run_modes(args) -> int:
+    if not 1.0 <= args.map_pitch_mm <= 50.0:
+        raise UsageError(f"--map-pitch-mm must be in 1..50 mm, got {args.map_pitch_mm}")
     if args.rrd and args.frame == "elastic":
         raise UsageError("--rrd draws the modes of the servo-held rigid mechanism (its pivots move as the tip's shape "
                          "through the motors' Jacobian); the elastic twin's modes bend the legs with the motors "
@@ -165,6 +170,9 @@ def run_modes(args) -> int:
         print(f"first frequency over the 30 points: twin {min(out['map']['twin_first_hz']):.2f} .. "
               f"{max(out['map']['twin_first_hz']):.2f} Hz, frame {min(out['map']['frame_first_hz']):.2f} .. "
               f"{max(out['map']['frame_first_hz']):.2f} Hz")
+        grid = [f for f in out["map"]["grid"]["twin_first_hz"] if f is not None]
+        print(f"first frequency over the xy plane at the home height ({len(grid)} reachable grid points, pitch "
+              f"{args.map_pitch_mm:g} mm): twin {min(grid):.2f} .. {max(grid):.2f} Hz")
     for name in ("png", "rrd"):
         if getattr(args, name):
             print(f"{'figure' if name == 'png' else 'recording'} {getattr(args, name)}")
@@ -197,6 +205,19 @@ def _modes_rrd(path, g, out, pose, frame, outputs) -> None:
                               "frame_frequencies_hz": out["frame"]["frequencies_hz"]})
 
 
+def _first_frequency_grid(g, vm, pitch) -> dict:
+    """The twin's first natural frequency over the workspace map's grid at the home height
+    (``scripts.common.home_plane_grid``; null where a grid point is out of reach)."""
+    from sim import linear_modes
+
+    from .common import home_plane_grid
+
+    tips, z, ok, xs, ys = home_plane_grid(g, pitch)
+    first = [float(linear_modes(vm, zk).frequencies_hz[0]) if good else None for zk, good in zip(z, ok)]
+    return {"pitch_m": pitch, "z_m": float(tips[0, 2]), "x_m": xs.tolist(), "y_m": ys.tolist(),
+            "twin_first_hz": first, "order": "x-major: index i * len(y_m) + j is (x_m[i], y_m[j])"}
+
+
 def _modes(args, g):
     import kinematics as kin
     from sim import linear_modes
@@ -220,7 +241,8 @@ def _modes(args, g):
         zs = kin.inverse(g, pts)
         first = np.array([linear_modes(vm, zk).frequencies_hz[0] for zk in zs])
         frame_first = _frame_modes(g, kin.forward(g, zs)).frequencies[:, 0]
-        out["map"] = {"tips_m": pts.tolist(), "twin_first_hz": first.tolist(), "frame_first_hz": frame_first.tolist()}
+        out["map"] = {"tips_m": pts.tolist(), "twin_first_hz": first.tolist(), "frame_first_hz": frame_first.tolist(),
+                      "grid": _first_frequency_grid(g, vm, args.map_pitch_mm * 1e-3)}
     if args.frame == "elastic":
         zs = kin.inverse(g, kin.measuring_points(g)) if args.map else None
         out["coupled"] = _coupled(g, settings, vm, pose, twin, zs)

@@ -16,7 +16,7 @@ from kinematics import MODES, TetracmmError
 
 __all__ = ["load", "dump_json", "mm", "Progress", "Heartbeat", "finite_float", "int_at_least", "seed",
            "best_time", "UsageError", "PIPE_INTERVAL", "CLI_MODES", "add_executor_arguments", "add_sources_argument",
-           "make_executor"]
+           "make_executor", "MAP_HALF_WIDTH", "home_plane_grid"]
 
 #: seconds between two progress lines on a pipe (or a file)
 PIPE_INTERVAL = 5.0
@@ -216,3 +216,25 @@ class Heartbeat:
         self._stop.set()
         self._thread.join(timeout=2.0)
         return False
+
+
+#: m, the workspace maps' square about the home tip (the workspace's footprint there, Fig 10)
+MAP_HALF_WIDTH = 0.100
+
+
+def home_plane_grid(g, pitch: float):
+    """A workspace map's reachable grid points at the home height (pitch m, the square of
+    :data:`MAP_HALF_WIDTH` about the home tip): (m, 3) tips, (m, 3) motors, (m,) reachable, the
+    x and y axes."""
+    from kinematics import forward, home_pose, inverse, limit_violations
+
+    c = home_pose(g).tip
+    ticks = np.arange(-MAP_HALF_WIDTH, MAP_HALF_WIDTH + pitch / 2, pitch)
+    xx, yy = np.meshgrid(c[0] + ticks, c[1] + ticks, indexing="ij")
+    tips = np.stack([xx.ravel(), yy.ravel(), np.full(xx.size, c[2])], axis=-1)
+    z, ok = inverse(g, tips, strict=False, check_limits=False)
+    ok = np.asarray(ok, bool) & np.all(np.isfinite(z), axis=-1)
+    pose = forward(g, np.where(ok[:, None], z, 0.0), strict=False, check_limits=False)
+    ok &= ~np.any(np.stack(list(limit_violations(g, pose).values())), axis=0)
+    ok &= np.linalg.norm(np.where(ok[:, None], pose.tip - tips, 0.0), axis=-1) < 1e-9
+    return tips, z, ok, c[0] + ticks, c[1] + ticks

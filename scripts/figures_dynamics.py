@@ -50,9 +50,10 @@ def reversal_figure(result: dict, path) -> Path:
 
 def modes_figure(result: dict, path) -> Path:
     """The natural frequencies at the pose (the servo-held twin's and the elastic frame's) and,
-    with the map, the first frequency of both at each measuring point."""
+    with the map, the first frequency of both at each measuring point and the twin's over the xy
+    plane at the home height (a heat map, the measuring points marked)."""
     has_map = "map" in result
-    fig, axes = new_figure(ncols=2 if has_map else 1, figsize=(10, 4.2) if has_map else (6.4, 4.2))
+    fig, axes = new_figure(ncols=3 if has_map else 1, figsize=(15, 4.2) if has_map else (6.4, 4.2))
     ax = axes[0] if has_map else axes
     twin = np.array(result["frequencies_hz"])
     frame = np.array(result["frame"]["frequencies_hz"])
@@ -73,6 +74,21 @@ def modes_figure(result: dict, path) -> Path:
         ax.set_ylabel("first natural frequency (Hz)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
+        grid = result["map"]["grid"]
+        xs, ys = np.array(grid["x_m"]) * 1e3, np.array(grid["y_m"]) * 1e3
+        f = np.array([np.nan if v is None else v for v in grid["twin_first_hz"]], float).reshape(len(xs), len(ys))
+        h = xs[1] - xs[0] if len(xs) > 1 else 1.0
+        ax = axes[2]
+        im = ax.imshow(f.T, origin="lower", extent=[xs[0] - h / 2, xs[-1] + h / 2, ys[0] - h / 2, ys[-1] + h / 2],
+                       cmap="viridis")
+        pts = np.array(result["map"]["tips_m"]) * 1e3
+        ax.scatter(pts[:, 0], pts[:, 1], s=10, c="white", edgecolors="black", linewidths=0.5,
+                   label="measuring points (other heights)")
+        fig.colorbar(im, ax=ax, label="twin's first natural frequency (Hz)")
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.set_title(f"over the xy plane at z = {grid['z_m'] * 1e3:.1f} mm")
+        ax.legend(fontsize=7, loc="upper right")
     return save(fig, path)
 
 

@@ -55,6 +55,26 @@ def test_settle_times_are_ordered_by_threshold(capsys, tmp_path):
     assert np.pi * row["speed_m_s"] / (2 * row["ramp_s"]) == pytest.approx(row["peak_acceleration_m_s2"])
 
 
+def test_the_first_frequency_map_over_the_workspace(capsys):
+    """--map: the grid at the home height holds, at the home tip, the twin's first frequency there
+    (the top-level result at the default pose), and the 30 points' values as linear_modes gives them."""
+    from sim import VirtualMachine, linear_modes
+
+    out = _json(capsys, ["dynamics", "modes", "--map", "--map-pitch-mm", "50", "--json"])
+    grid = out["map"]["grid"]
+    xs, ys = np.array(grid["x_m"]), np.array(grid["y_m"])
+    home = kin.home_pose(G).tip
+    i, j = int(np.argmin(abs(xs - home[0]))), int(np.argmin(abs(ys - home[1])))
+    assert grid["z_m"] == home[2] and len(grid["twin_first_hz"]) == len(xs) * len(ys) == 25
+    assert grid["twin_first_hz"][i * len(ys) + j] == pytest.approx(out["frequencies_hz"][0], rel=1e-9)
+    reachable = [f for f in grid["twin_first_hz"] if f is not None]
+    assert 5 <= len(reachable) < 25 and min(reachable) < out["frequencies_hz"][0]  # the corners are out of reach
+    vm = VirtualMachine(G, settings=ModelSettings.from_geometry(G))
+    z = kin.inverse(G, np.array(out["map"]["tips_m"][:2]))
+    assert np.allclose([linear_modes(vm, zk).frequencies_hz[0] for zk in z], out["map"]["twin_first_hz"][:2],
+                       rtol=1e-9)
+
+
 def test_modes_figure_and_recording(capsys, tmp_path):
     """--png: the frequencies and the map; --rrd: every mode (the twin's three, the frame's first
     three) animated over one period, the tip at the mode's amplitude along its shape."""

@@ -111,6 +111,7 @@ CASES = [
     # which warning MuJoCo raises first (mjWARN_BADQACC, mjWARN_INERTIA, ...) depends on its solver's settings
     ("dynamics-speed-unstable", ["dynamics", "speed", "--speeds", "1", "--trajectories", "line", "--duration", "0.05",
                                  "--timestep", "0.002"], "run stopped"),
+    ("dynamics-modes-map-pitch", ["dynamics", "modes", "--map", "--map-pitch-mm", "0"], "--map-pitch-mm"),
     ("dynamics-modes-elastic-rrd", ["dynamics", "modes", "--frame", "elastic", "--rrd", "/tmp/m.rrd"], "--rrd"),
     ("dynamics-speed-png-dir-missing", ["dynamics", "speed", "--png", "/nonexistent/dir/x.png"], "--png"),
     ("dynamics-speed-frame", ["dynamics", "speed", "--frame", "soft"], "--frame"),
