@@ -1,10 +1,14 @@
 """The workspace: every tip position the machine reaches within its limits.
 
 The algorithm: a Cartesian grid of candidate tips (pitch ``resolution``) over the box that
-the motor strokes can reach; each candidate is solved by :func:`~kinematics.mechanism.inverse`
-(layer by layer in z, each layer started from the one before) and kept if the configuration
+the motor strokes can reach, flood-filled from the home cell: each wave solves the unvisited
+face neighbours of the cells the last wave reached by :func:`~kinematics.mechanism.inverse`
+(each started from a reached neighbour's motors) and keeps a cell if the configuration
 exists and breaks no limit: motor stroke, leg length (l_min, l_max), spherical-joint tilt, and
 the singular surface of the mechanism (``det(d tip / d motors)`` changing sign from home).
+A large grid runs on the compiled kernels (:mod:`kinematics._kernels_mech`: the same
+per-point operations, the same waves and starts; the numpy path is their reference and gives
+the same grid, tests/test_kinematics_workspace.py).
 The kept grid points are the point cloud; the volume is their voxel count times pitch^3,
 with half the boundary voxels as its uncertainty. The largest axis-aligned cube is found
 on the grid with a summed-volume table and the 100 mm cube of the paper's design goal is
@@ -14,15 +18,17 @@ then checked on its faces at a finer pitch.
 from __future__ import annotations
 
 import dataclasses
+import weakref
 
 import numpy as np
 
+from . import jit
 from .exceptions import InputError
 from .resources import check_memory
 from .geometry import Geometry
-from .mechanism import forward, home_pose, inverse, limit_violations, singular_margin
+from .mechanism import _as_points, forward, home_pose, inverse, limit_violations, singular_margin
 
-_FACE_OFFSETS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+_FACE_OFFSETS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64)
 
 __all__ = ["Workspace", "compute_workspace", "reachable", "measuring_points", "largest_cube",
            "random_configurations"]
@@ -93,12 +99,73 @@ class Workspace:
         return grid.as_boxes()
 
 
+#: points on which reachable()'s numpy path costs about what loading numba and its kernels does
+#: (numpy about 16 us a point, measured at the 5 mm workspace; loading 0.6-0.7 s)
+_BREAK_EVEN_REACHABLE = 40_000
+
+
 def reachable(geometry: Geometry, tips, *, initial=None):
     """Which tips the machine reaches within all its limits.
 
     Returns ``(ok, motors, rejected)``: ok (...,) bool, motors (..., 3) m (NaN where no
     configuration exists), rejected: dict limit -> (...,) bool.
+
+    The compiled kernel (:mod:`kinematics._kernels_mech`, when :func:`kinematics.jit.use` says so)
+    does the same per point, the numpy code below is its reference (the same verdicts, the motors
+    to 1e-12 m: tests/test_kinematics_workspace.py).
     """
+    x = _as_points(tips, "tip")
+    if jit.use(int(np.prod(x.shape[:-1], dtype=np.int64)), _BREAK_EVEN_REACHABLE):
+        return _reachable_kernel(geometry, x, initial)
+    return _reachable_numpy(geometry, x, initial)
+
+
+def _reachable_kernel(geometry, x, initial):
+    """reachable() by the kernel (the keys of ``rejected`` in the reference's order)."""
+    batch = x.shape[:-1]
+    xf = np.ascontiguousarray(x.reshape(-1, 3))
+    z0 = np.zeros(xf.shape) if initial is None else np.ascontiguousarray(
+        np.broadcast_to(_as_points(initial, "initial"), x.shape).reshape(-1, 3))
+    motors, flags, names = _reachable_rows(geometry, xf, z0)
+    rejected = {name: flags[:, c].reshape(batch) for name, c in names.items()}
+    ok = ~np.any(flags[:, list(names.values())], axis=-1)
+    return ok.reshape(batch), motors.reshape(batch + (3,)), rejected
+
+
+_KERNEL_ARGS: "weakref.WeakKeyDictionary[Geometry, tuple]" = weakref.WeakKeyDictionary()
+
+
+def _reachable_rows(geometry, xf, z0):
+    """The kernel on (n, 3) tips and starts: motors (n, 3), flags (n, 5) and {limit: its flags'
+    column} in the order of the reference's ``rejected``."""
+    from . import mechanism as mech
+    from .linalg import det3
+
+    k = jit.kernels("kinematics._kernels_mech")
+    args = _KERNEL_ARGS.get(geometry)
+    if args is None:  # what every call on this machine shares
+        lo, hi = geometry.motor_stroke
+        lmin, lmax = geometry.leg_length_limits
+        tilt = np.inf if geometry.joint_tilt_max is None else float(geometry.joint_tilt_max)
+        args = (np.ascontiguousarray(geometry.pivot_home, dtype=float),
+                np.ascontiguousarray(geometry.motor_direction, dtype=float),
+                np.ascontiguousarray(np.cos(geometry.leg_angles), dtype=float),
+                np.ascontiguousarray(np.linalg.inv(geometry.leg_directions.T)[:, 2]),
+                np.ascontiguousarray(mech.home_leg_directions(geometry)),
+                float(det3(mech.motor_jacobian(geometry, home_pose(geometry)))),
+                np.array([lo, hi, lmin, lmax, tilt], dtype=float),
+                np.array([mech._MAX_ITER, mech._INVERSE_ITER, mech._TRUST_START, mech._TRUST_MAX, mech._TIP_TOL,
+                          mech._TIP_ACCEPT], dtype=float))
+        _KERNEL_ARGS[geometry] = args
+    motors = np.empty(xf.shape)
+    flags = np.empty((len(xf), len(k.FLAGS)), dtype=bool)
+    k.reachable_rows(xf, z0, *args, motors, flags)
+    names = {f: c for c, f in enumerate(k.FLAGS) if f != "joint_tilt" or geometry.joint_tilt_max is not None}
+    return motors, flags, names
+
+
+def _reachable_numpy(geometry, tips, initial):
+    """reachable() in numpy: the reference of the kernel."""
     motors, found = inverse(geometry, tips, initial=initial, strict=False)
     pose = forward(geometry, np.where(found[..., None], motors, 0.0), strict=False, check_limits=False)
     rejected = limit_violations(geometry, pose)
@@ -211,40 +278,22 @@ def _cube_surface(center, edge, pitch):
     return np.asarray(center) + np.concatenate(faces)
 
 
-#: working memory of :func:`compute_workspace` per grid cell (measured peak about 100 bytes at 5 mm)
-WORKSPACE_BYTES_PER_CELL = 128
-
-
-def compute_workspace(geometry: Geometry, *, resolution: float = 0.005, cube_edge: float = 0.100,
-                      check_pitch: float = 0.002, progress=None) -> Workspace:
-    """The workspace on a grid of pitch ``resolution`` (m); see the module docstring.
-
-    ``progress``, if given, is called as ``progress(done, total)`` after each z layer.
-    """
-    if not 0 < resolution <= cube_edge:
-        raise InputError(f"resolution must be > 0 and at most the cube edge {cube_edge} m, got {resolution} m")
-
-    tips = _motor_box(geometry)
-    lo = np.floor(tips.min(0) / resolution) * resolution - resolution
-    hi = np.ceil(tips.max(0) / resolution) * resolution + resolution
-    shape = tuple(int(round((hi[k] - lo[k]) / resolution)) + 1 for k in range(3))
-    cells = float(np.prod(np.array(shape, dtype=float)))
-    check_memory(f"a workspace grid of pitch {resolution * 1e3:g} mm ({cells:.3g} cells)",
-                 cells * WORKSPACE_BYTES_PER_CELL, "use a coarser resolution")
-    origin = lo
+def _flood_numpy(geometry, origin, resolution, shape, seed, progress):
+    """compute_workspace()'s flood fill from the home cell ``seed`` in numpy (the reference of
+    :func:`_flood_kernel`): each wave the unvisited face neighbours of the cells the last one
+    reached, each started from the motors of its first such neighbour (in ``_FACE_OFFSETS``
+    order). Returns occupancy, motors (grid, 3; NaN where none) and the rejected counts."""
     occupancy = np.zeros(shape, dtype=bool)
     visited = np.zeros(shape, dtype=bool)
     motors = np.full(shape + (3,), np.nan)
     rejected: dict[str, int] = {}
-    home = home_pose(geometry)
-    seed = tuple(int(v) for v in np.round((home.tip - origin) / resolution))
     frontier = np.zeros(shape, dtype=bool)
     frontier[seed] = True
     guess = np.zeros((1, 3))  # start of each frontier cell's inverse (in argwhere order)
     waves = 0
     while frontier.any():
         idx = np.argwhere(frontier)
-        ok, z, rej = reachable(geometry, origin + idx * resolution, initial=guess)
+        ok, z, rej = _reachable_numpy(geometry, origin + idx * resolution, guess)
         visited[frontier] = True
         cells = tuple(idx.T)
         occupancy[cells] = ok
@@ -266,6 +315,61 @@ def compute_workspace(geometry: Geometry, *, resolution: float = 0.005, cube_edg
         waves += 1
         if progress is not None:
             progress(int(visited.sum()), int(occupancy.sum()))
+    return occupancy, motors, rejected
+
+
+def _flood_kernel(geometry, origin, resolution, shape, seed, progress):
+    """:func:`_flood_numpy` by the kernels: each wave judged by the reachable() kernel and the next one
+    built by :func:`kinematics._kernels_mech.flood_step` (the same waves, the same starts)."""
+    k = jit.kernels("kinematics._kernels_mech")
+    visited = np.zeros(shape, dtype=bool)
+    wave_of = np.full(shape, -1, dtype=np.int32)
+    motors = np.full(shape + (3,), np.nan)
+    counts = np.zeros(len(k.FLAGS), dtype=np.int64)
+    cells = np.array([seed], dtype=np.int64)
+    guess = np.zeros((1, 3))
+    wave = done = reached = 0
+    names = None
+    while len(cells):
+        z, flags, names = _reachable_rows(geometry, np.ascontiguousarray(origin + cells * resolution), guess)
+        ok = ~np.any(flags[:, list(names.values())], axis=-1)
+        counts += flags.sum(axis=0)
+        cells, guess = k.flood_step(cells, ok, z, wave, wave_of, visited, motors, _FACE_OFFSETS)
+        wave += 1
+        if progress is not None:
+            done += len(ok)
+            reached += int(ok.sum())
+            progress(done, reached)
+    occupancy = wave_of >= 0
+    return occupancy, motors, {name: int(counts[c]) for name, c in names.items()}
+
+
+#: working memory of :func:`compute_workspace` per grid cell (measured peak about 100 bytes at 5 mm)
+WORKSPACE_BYTES_PER_CELL = 128
+
+
+def compute_workspace(geometry: Geometry, *, resolution: float = 0.005, cube_edge: float = 0.100,
+                      check_pitch: float = 0.002, progress=None) -> Workspace:
+    """The workspace on a grid of pitch ``resolution`` (m); see the module docstring.
+
+    ``progress``, if given, is called as ``progress(visited, reached)`` after each wave of the flood fill.
+    """
+    if not 0 < resolution <= cube_edge:
+        raise InputError(f"resolution must be > 0 and at most the cube edge {cube_edge} m, got {resolution} m")
+
+    tips = _motor_box(geometry)
+    lo = np.floor(tips.min(0) / resolution) * resolution - resolution
+    hi = np.ceil(tips.max(0) / resolution) * resolution + resolution
+    shape = tuple(int(round((hi[k] - lo[k]) / resolution)) + 1 for k in range(3))
+    cells = float(np.prod(np.array(shape, dtype=float)))
+    check_memory(f"a workspace grid of pitch {resolution * 1e3:g} mm ({cells:.3g} cells)",
+                 cells * WORKSPACE_BYTES_PER_CELL, "use a coarser resolution")
+    origin = lo
+    home = home_pose(geometry)
+    seed = tuple(int(v) for v in np.round((home.tip - origin) / resolution))
+    # the kernel when it pays: about a third of the box's cells are visited (0.34 at 5 mm, measured)
+    flood = _flood_kernel if jit.use(int(cells) // 3, _BREAK_EVEN_REACHABLE) else _flood_numpy
+    occupancy, motors, rejected = flood(geometry, origin, resolution, shape, seed, progress)
     idx = np.argwhere(occupancy)
     points = origin + idx * resolution
     # boundary voxels: reachable cells with an unreachable face neighbour

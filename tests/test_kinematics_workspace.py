@@ -1,7 +1,9 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
-from kinematics import compute_workspace, forward, largest_cube, measuring_points, reachable
+from kinematics import compute_workspace, forward, jit, largest_cube, measuring_points, reachable
 
 
 @pytest.fixture(scope="module")
@@ -54,3 +56,62 @@ def test_boundary_mesh_encloses_the_voxel_volume(workspace):
 def test_bad_resolution_raises(geometry):
     with pytest.raises(ValueError, match="resolution"):
         compute_workspace(geometry, resolution=0.0)
+
+
+# ---- the compiled flood fill and reachable() against their numpy references ---------------------
+needs_numba = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
+
+
+def _both(fn, *args, **kw):
+    with jit.policy("0"):
+        ref = fn(*args, **kw)
+    with jit.policy("1"):
+        fast = fn(*args, **kw)
+    return ref, fast
+
+
+@needs_numba
+@pytest.mark.parametrize("tilt_limit", [True, False])
+def test_workspace_kernel_equals_numpy(geometry, tilt_limit):
+    g = geometry if tilt_limit else dataclasses.replace(geometry, joint_tilt_max=None)
+    res = 0.01 if tilt_limit else 0.02
+    calls = ([], [])
+    with jit.policy("0"):
+        ref = compute_workspace(g, resolution=res, progress=lambda *a: calls[0].append(a))
+    with jit.policy("1"):
+        fast = compute_workspace(g, resolution=res, progress=lambda *a: calls[1].append(a))
+    assert fast.to_dict() == ref.to_dict()  # every figure, the rejected counts per limit too
+    assert list(fast.rejected) == list(ref.rejected) and ("joint_tilt" in fast.rejected) == tilt_limit
+    assert np.array_equal(fast.occupancy, ref.occupancy) and np.array_equal(fast.points, ref.points)
+    assert np.max(np.abs(fast.motors - ref.motors)) <= 1e-12
+    assert calls[0] == calls[1] and len(calls[0]) > 10  # the same waves
+
+
+@needs_numba
+def test_reachable_kernel_equals_numpy(geometry, rng):
+    home = forward(geometry, np.zeros(3)).tip
+    # around the workspace (every configuration within about the stroke), from home and from nearby starts
+    tips = home + rng.uniform(-0.1, 0.1, size=(3000, 3))
+    starts = [None, rng.uniform(-0.01, 0.01, size=(3000, 3))]
+    for initial in starts:
+        (ok0, z0, rej0), (ok1, z1, rej1) = _both(reachable, geometry, tips, initial=initial)
+        assert np.array_equal(ok0, ok1) and 0 < ok1.sum() < len(tips)
+        assert list(rej0) == list(rej1)
+        for name in rej0:
+            assert np.array_equal(rej0[name], rej1[name]), name
+        assert rej1["motor_stroke"].any() and rej1["leg_length"].any()
+        assert np.array_equal(np.isnan(z0), np.isnan(z1))
+        assert np.nanmax(np.abs(z1 - z0)) <= 1e-12
+    # far outside (motors of metres, no solution, the singular surface): the same verdicts. The limits a
+    # rejected point breaks may differ there: the numpy reference's law-of-cosines Newton runs until
+    # every row of its batch converges, so its ill-conditioned rows depend on the batch around them
+    wide = home + rng.uniform(-0.2, 0.2, size=(3000, 3))
+    (ok0, _, rej0), (ok1, _, rej1) = _both(reachable, geometry, wide)
+    assert np.array_equal(ok0, ok1) and ok1.any()
+    assert rej1["no_solution"].any() and rej1["singularity"].any() and rej1["joint_tilt"].any()
+    # shapes: a batch of any shape, one point
+    (ok0, z0, _), (ok1, z1, rej1) = _both(reachable, geometry, tips[:24].reshape(2, 3, 4, 3))
+    assert ok1.shape == (2, 3, 4) and z1.shape == (2, 3, 4, 3) and rej1["leg_length"].shape == (2, 3, 4)
+    assert np.array_equal(ok0, ok1) and np.nanmax(np.abs(z1 - z0)) <= 1e-12
+    with jit.policy("1"), pytest.raises(ValueError, match="tip"):
+        reachable(geometry, np.array([[0.0, 0.0, np.nan]]))
