@@ -57,7 +57,7 @@ import numpy as np
 
 from kinematics import FusedEstimate, frame_tip, fuse, inv3, readonly, trilateration_jacobians
 
-from .jacobian import input_maps
+from .jacobian import _input_maps_skipping, skipped_groups
 from .elastic import angle_errors, elastic_angle_map
 from .model import NominalState, line_angle_jacobian, line_geometry, rotation_angle_jacobian
 from .exceptions import InputError
@@ -147,15 +147,16 @@ def frame_maps(state: NominalState) -> dict:
             "T_P": t_p, "T_L": d_dl}
 
 
-def _mech_and_lengths(state, maps):
+def _mech_and_lengths(state, maps, skip=frozenset()):
     """J_mech and L_mech (..., 3, N) and the direct length errors E_L (..., 3, N).
 
     The parameters reach the pivots and lengths as in the encoder mode
     (:func:`errors.jacobian.input_maps`, the one source of that map); etheta changes all
     three frame angles, a bore offset the angles of the two pairs with its leg
-    (:func:`errors.model.line_angle_jacobian`).
+    (:func:`errors.model.line_angle_jacobian`). The groups in ``skip``
+    (:func:`errors.jacobian.skipped_groups`) are left out, their columns zero.
     """
-    dpdq, dldq = input_maps(state, mode="encoder")
+    dpdq, dldq = _input_maps_skipping(state, "encoder", "b", skip)
     j = np.einsum("...ij,...jk->...ik", maps["X_P"], dpdq)
     lm = np.einsum("...ij,...jk->...ik", maps["L_P"], dpdq)
     j[..., INDEX.etheta] += maps["X_beta"].sum(-1)
@@ -164,33 +165,53 @@ def _mech_and_lengths(state, maps):
     cols = INDEX.bore.reshape(-1)
     j[..., cols] += maps["X_beta"] @ dgamma
     lm[..., cols] += maps["L_beta"] @ dgamma
-    drot = rotation_angle_jacobian(state.geometry).reshape(3, 6)
-    cols = INDEX.rotation.reshape(-1)
-    j[..., cols] += maps["X_beta"] @ drot
-    lm[..., cols] += maps["L_beta"] @ drot
-    dela = elastic_angle_map(state)  # the compensated angles' error per elastic term (errors.elastic)
-    j[..., INDEX.elastic] += maps["X_beta"] @ dela
-    lm[..., INDEX.elastic] += maps["L_beta"] @ dela
+    if "rotation" not in skip:
+        drot = rotation_angle_jacobian(state.geometry).reshape(3, 6)
+        cols = INDEX.rotation.reshape(-1)
+        j[..., cols] += maps["X_beta"] @ drot
+        lm[..., cols] += maps["L_beta"] @ drot
+    if "elastic" not in skip:
+        dela = elastic_angle_map(state)  # the compensated angles' error per elastic term (errors.elastic)
+        j[..., INDEX.elastic] += maps["X_beta"] @ dela
+        lm[..., INDEX.elastic] += maps["L_beta"] @ dela
     return j, lm, dldq
 
 
 def mechanism_jacobian(state: NominalState) -> np.ndarray:
     """The mechanism mode's Jacobian (..., 3, N) (zero columns l_a..l_c, ecos, eab)."""
-    return _mech_and_lengths(state, frame_maps(state))[0]
+    return _mechanism_jacobian(state)
+
+
+def _mechanism_jacobian(state, skip=frozenset()):
+    return _mech_and_lengths(state, frame_maps(state), skip)[0]
 
 
 def reading_jacobian(state: NominalState, maps=None) -> np.ndarray:
     """G (..., 6, N): the readings' first-order errors per parameter at fixed true tip."""
+    return _reading_jacobian(state, maps)
+
+
+def _reading_jacobian(state, maps=None, skip=frozenset()):
     maps = frame_maps(state) if maps is None else maps
-    j, lm, dldq = _mech_and_lengths(state, maps)
+    j, lm, dldq = _mech_and_lengths(state, maps, skip)
     mj = inv3(maps["M"]) @ j
     return np.concatenate([mj, dldq - lm + maps["L_z"] @ mj], axis=-2)
 
 
+def _variance_skip(rm, columns=()) -> frozenset:
+    """The groups G may leave out for the readings' covariance under ``rm`` and the ``columns``
+    also wanted: those whose parameters all have zero variance (no row or column of A), where
+    ``G A G^T`` takes nothing from their (finite) columns: the same covariance to the bit."""
+    a = rm.inputs.covariance
+    used = np.flatnonzero(np.any(a != 0, axis=0) | np.any(a != 0, axis=1))
+    return skipped_groups(np.concatenate([used, np.ravel(np.asarray(columns, dtype=np.int64))]))
+
+
 def reading_covariance(state: NominalState, model, g=None) -> np.ndarray:
-    """C = G A_p G^T + diag(noise^2) (..., 6, 6) m^2 (:class:`ReadingModel` or InputModel)."""
+    """C = G A_p G^T + diag(noise^2) (..., 6, 6) m^2 (:class:`ReadingModel` or InputModel).
+    Without ``g``, G's columns of the groups without variance are not formed (:func:`_variance_skip`)."""
     rm = reading_model(model)
-    g = reading_jacobian(state) if g is None else g
+    g = _reading_jacobian(state, skip=_variance_skip(rm)) if g is None else g
     a = rm.inputs.covariance
     if np.count_nonzero(a - np.diag(np.diag(a))) == 0:
         gs = g * rm.inputs.sigma
@@ -200,10 +221,11 @@ def reading_covariance(state: NominalState, model, g=None) -> np.ndarray:
     return cov + np.diag(rm.noise ** 2)
 
 
-def _fused_linear(state, model):
-    """K (..., 3, 6), G, N^-1 (..., 3, 3) and M at the state, W from the model."""
+def _fused_linear(state, model, columns=None):
+    """K (..., 3, 6), G, N^-1 (..., 3, 3) and M at the state, W from the model. ``columns``: the
+    parameters whose columns of G the caller reads (None: all; the covariance's are formed anyway)."""
     maps = frame_maps(state)
-    g = reading_jacobian(state, maps)
+    g = _reading_jacobian(state, maps, skip=frozenset() if columns is None else _variance_skip(model, columns))
     cov = reading_covariance(state, model, g)
     try:
         w = np.linalg.inv(cov)
@@ -219,12 +241,20 @@ def _fused_linear(state, model):
 
 def fused_sensitivity(state: NominalState, model) -> np.ndarray:
     """K = d tip / d readings (..., 3, 6) of the fused estimate at the state."""
-    return _fused_linear(state, reading_model(model))[0]
+    return _fused_linear(state, reading_model(model), columns=())[0]
 
 
 def fused_jacobian(state: NominalState, model) -> np.ndarray:
     """The fused mode's Jacobian (..., 3, N): ``K G``."""
-    k, g, _, _ = _fused_linear(state, reading_model(model))
+    return _fused_jacobian(state, model)
+
+
+def _fused_jacobian(state, model, skip=frozenset()):
+    """``K G`` with the groups in ``skip`` left out of the result (their columns zero)."""
+    rm = reading_model(model)
+    wanted = np.array([c for c in range(N_PARAMETERS)
+                       if not any(c in np.ravel(getattr(INDEX, grp)) for grp in skip)], dtype=np.int64)
+    k, g, _, _ = _fused_linear(state, rm, columns=None if not skip else wanted)
     return k @ g
 
 
@@ -249,7 +279,7 @@ class CramerRao:
 def cramer_rao(state: NominalState, model) -> CramerRao:
     """The Cramer-Rao bound of the tip from the six readings under ``model`` (module docstring)."""
     rm = reading_model(model)
-    _, _, ninv, m = _fused_linear(state, rm)
+    _, _, ninv, m = _fused_linear(state, rm, columns=())
     cov = m @ ninv @ np.swapaxes(m, -1, -2)
     fisher = np.linalg.inv(cov)
     cov = cov + rm.inputs.tip_covariance()

@@ -72,13 +72,33 @@ def input_maps(state: NominalState, *, mode: str = "encoder", reference="b"):
     """
     if mode in ("mechanism", "fused"):
         raise InputError(f"input_maps is the map of the trilateration modes (encoder, paper), not {mode!r}")
+    return _input_maps_skipping(state, mode, reference, frozenset())
+
+
+#: the groups whose columns only their own terms write (from the other columns or apart): left out
+#: (their columns zero) where no column of theirs is wanted, every other column unchanged to the bit
+SKIPPABLE = ("thermal", "components", "elastic", "rotation")
+
+
+def skipped_groups(columns) -> frozenset:
+    """The :data:`SKIPPABLE` groups none of whose columns is among ``columns`` (None: all wanted)."""
+    if columns is None:
+        return frozenset()
+    want = set(np.ravel(np.asarray(columns, dtype=np.int64)).tolist())
+    return frozenset(g for g in SKIPPABLE if not want & set(np.ravel(getattr(INDEX, g)).tolist()))
+
+
+def _input_maps_skipping(state, mode, reference, skip):
+    """input_maps() without the terms of the groups in ``skip`` (their columns zero)."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        dpdq, dldq = _input_maps(state, mode, reference)
+        dpdq, dldq = _input_maps(state, mode, reference, skip)
+        if "components" in skip:
+            return dpdq, dldq
         return (fill_component_columns(state.geometry, dpdq, mode, reference),
                 fill_component_columns(state.geometry, dldq, mode, reference))
 
 
-def _input_maps(state, mode, reference):
+def _input_maps(state, mode, reference, skip=frozenset()):
     r = _check_mode(mode, reference)
     batch = state.shape
     dpdq = np.zeros(batch + (9, N_PARAMETERS))
@@ -90,7 +110,7 @@ def _input_maps(state, mode, reference):
         for i in range(3):
             for c in range(3):
                 dpdq[..., 3 * i + c, INDEX.pivot[i, c]] = 1.0
-        return add_thermal_columns(state, dpdq), add_thermal_columns(state, dldq)
+        return _thermal(state, dpdq, skip), _thermal(state, dldq, skip)
     g = state.geometry
     p, l = state.pivots, state.lengths
     v, across = g.leg_directions, g.leg_frames[:, :, :2]  # (leg, 3), (leg, 3, component)
@@ -117,19 +137,24 @@ def _input_maps(state, mode, reference):
         for k in range(2):  # bore offsets of legs j and r: dD^2/d eb (module docstring)
             dz[..., INDEX.bore[j, k]] = -2.0 * lr * (v[r] @ across[j, :, k]) * inv_gz
             dz[..., INDEX.bore[r, k]] = -2.0 * lj * (v[j] @ across[r, :, k]) * inv_gz
-            for leg in (r, j):  # the legs' rotations: through the pair's angle, as etheta
-                dz[..., INDEX.rotation[leg, k]] = dz[..., INDEX.etheta] * rot[pair_index(r, j), leg, k]
-        # the elastic terms: the compensated angle of the pair (r, j) (errors.elastic)
-        dz[..., INDEX.elastic] = paper_dz(state, dz[..., INDEX.etheta], r, j)
+            if "rotation" not in skip:
+                for leg in (r, j):  # the legs' rotations: through the pair's angle, as etheta
+                    dz[..., INDEX.rotation[leg, k]] = dz[..., INDEX.etheta] * rot[pair_index(r, j), leg, k]
+        if "elastic" not in skip:  # the elastic terms: the compensated angle of the pair (r, j) (errors.elastic)
+            dz[..., INDEX.elastic] = paper_dz(state, dz[..., INDEX.etheta], r, j)
         for c in range(3):
             row = s[c] * dz
             if c < 2:
                 row[..., INDEX.pivot[j, c]] += 1.0
             dpdq[..., 3 * j + c, :] = row
-    return add_thermal_columns(state, dpdq), add_thermal_columns(state, dldq)
+    return _thermal(state, dpdq, skip), _thermal(state, dldq, skip)
 
 
-def jacobian(state: NominalState, *, mode: str = "encoder", reference="b", inputs=None) -> np.ndarray:
+def _thermal(state, a, skip):
+    return a if "thermal" in skip else add_thermal_columns(state, a)
+
+
+def jacobian(state: NominalState, *, mode: str = "encoder", reference="b", inputs=None, columns=None) -> np.ndarray:
     """The Jacobian of Eq (11) and the bore offsets, (..., 3, N): ``J[..., k, q] = d tip_k / d q``.
 
     Parameters
@@ -138,6 +163,10 @@ def jacobian(state: NominalState, *, mode: str = "encoder", reference="b", input
     mode : "encoder" | "paper" | "mechanism" | "fused"
     reference : the paper mode's stationary motor
     inputs : InputModel or errors.fused.ReadingModel, the fused mode's weights (required there)
+    columns : the parameter indices the caller needs (default all): the terms of a group of
+        :data:`SKIPPABLE` none of whose columns is asked for are left out, its columns then zero
+        (the fused mode still forms those its weights need); every column asked for is the full
+        Jacobian's to the bit
 
     Returns
     -------
@@ -147,15 +176,17 @@ def jacobian(state: NominalState, *, mode: str = "encoder", reference="b", input
     the paper mode is singular (a pivot level with the reference).
     """
     _check_mode(mode, reference)
-    return fill_component_columns(state.geometry, _base_jacobian(state, mode, reference, inputs), mode, reference)
+    skip = skipped_groups(columns)
+    j = _base_jacobian(state, mode, reference, inputs, skip)
+    return j if "components" in skip else fill_component_columns(state.geometry, j, mode, reference)
 
 
-def _base_jacobian(state, mode, reference, inputs):
-    """The Jacobian without the component columns (zero there)."""
+def _base_jacobian(state, mode, reference, inputs, skip=frozenset()):
+    """The Jacobian without the component columns (zero there), the groups in ``skip`` left out."""
     if mode in ("mechanism", "fused"):
-        from .fused import fused_jacobian, mechanism_jacobian
+        from .fused import _fused_jacobian, _mechanism_jacobian
 
-        return mechanism_jacobian(state) if mode == "mechanism" else fused_jacobian(state, inputs)
+        return _mechanism_jacobian(state, skip) if mode == "mechanism" else _fused_jacobian(state, inputs, skip)
     d_dl, d_dp = trilateration_jacobians(state.tip, state.pivots, state.lengths)
     if mode == "encoder":
         # dP/dq and dL/dq are constant 0/1 maps here: place the blocks instead of multiplying
@@ -164,8 +195,8 @@ def _base_jacobian(state, mode, reference, inputs):
         j[..., INDEX.pivot] = d_dp  # [..., k, leg, coord]
         j[..., INDEX.length] = d_dl
         j[..., INDEX.common_length] = d_dl.sum(axis=-1)[..., None]  # ecos, eab: added to every length
-        return add_thermal_columns(state, j)
-    dpdq, dldq = input_maps(state, mode=mode, reference=reference)
+        return _thermal(state, j, skip)
+    dpdq, dldq = _input_maps_skipping(state, mode, reference, skip)
     with np.errstate(invalid="ignore"):
         return d_dp.reshape(state.shape + (3, 9)) @ dpdq + d_dl @ dldq
 

@@ -212,3 +212,29 @@ def test_leg_rotations_turn_the_lines_about_the_apex(points_state, geometry):
     omega = rng.normal(size=3)  # the whole frame turned: no angle changes
     whole = np.einsum("icq,c->iq", frames[:, :, :2], omega)
     np.testing.assert_allclose(np.einsum("pik,ik->p", jac, whole), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("sources", ["table", "all"])
+def test_wanted_columns_are_the_full_jacobians_to_the_bit(geometry, rng, sources):
+    """jacobian(columns=...) leaves out the groups none of whose columns is asked for (zero there but
+    in the fused mode's weights) and gives every column asked for as the full Jacobian does; the fused weights' covariance forms
+    no column without variance and is the same to the bit."""
+    from errors import InputModel, reading_covariance, reading_jacobian, reading_model
+    from errors.jacobian import SKIPPABLE, skipped_groups
+
+    state = NominalState.from_motors(geometry, random_motors(geometry, rng, 40))
+    rm = reading_model(InputModel.from_table(geometry, "actual", sources=sources))
+    assert np.array_equal(reading_covariance(state, rm), reading_covariance(state, rm, reading_jacobian(state)))
+    base = np.concatenate([INDEX.pivot.ravel(), INDEX.length])
+    asks = [np.concatenate([base, INDEX.bore.ravel()]), np.concatenate([base, [INDEX.etheta]]), INDEX.thermal,
+            np.ravel(INDEX.rotation), np.arange(N_PARAMETERS)]
+    for mode in ("encoder", "paper", "mechanism", "fused"):
+        full = jacobian(state, mode=mode, inputs=rm)
+        for cols in asks:
+            part = jacobian(state, mode=mode, inputs=rm, columns=cols)
+            assert np.array_equal(part[..., cols], full[..., cols], equal_nan=True), (mode, cols)
+            for grp in skipped_groups(cols) if mode != "fused" else ():  # (fused: G keeps its weights' columns)
+                assert not np.any(part[..., np.ravel(getattr(INDEX, grp))])
+            if mode != "encoder" and cols is asks[0]:  # something is left out there
+                assert {"thermal", "elastic", "components"} <= skipped_groups(cols) <= set(SKIPPABLE)
+                assert np.any(full[..., INDEX.elastic] != 0) or mode == "encoder"

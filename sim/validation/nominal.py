@@ -106,9 +106,12 @@ def _residual_bound(geometry, est, use, residual, mode, weights):
     (the frame modes: each leg's axis off its pivot by r across it, the bore offsets' columns),
     through the analytic Jacobian at the measured state."""
     state = NominalState(geometry, est.tip[use], est.motors[use], est.pivots[use], est.lengths[use])
-    jac = np.linalg.norm(jacobian(state, mode=mode, inputs=weights), axis=-2)  # (n, N) column norms
+    frame = mode in ("mechanism", "fused")
+    cols = np.concatenate([INDEX.pivot.ravel(), INDEX.length, INDEX.bore.ravel() if frame else [INDEX.etheta]])
+    # only the columns read here are formed (the others zero; these the full Jacobian's to the bit)
+    jac = np.linalg.norm(jacobian(state, mode=mode, inputs=weights, columns=cols), axis=-2)  # (n, N) column norms
     per_r = jac[:, INDEX.pivot.ravel()].sum(-1) + jac[:, INDEX.length].sum(-1)
-    if mode in ("mechanism", "fused"):
+    if frame:
         per_r = per_r + jac[:, INDEX.bore.ravel()].sum(-1)
     else:
         per_r = per_r + jac[:, INDEX.etheta] * 2.0 / geometry.leg_length_limits[0]
