@@ -1,9 +1,10 @@
 """When the compiled kernels (numba) run instead of the numpy reference.
 
-The hot loops (trilateration, the Monte Carlo block, the AM's per-point statistics) have two
-implementations: the numpy one, which is the reference the tests hold the other to, and a
-fused numba kernel (:mod:`kinematics._kernels`, :mod:`errors._kernels`; parallel over points,
-no fastmath, compiled once and cached on disk). numba is imported only when a kernel is first
+The hot loops (trilateration, the Monte Carlo block, the AM's per-point statistics, the
+workspace's reachable() and flood fill) have two implementations: the numpy one, which is
+the reference the tests hold the other to, and a fused numba kernel (:mod:`kinematics._kernels`,
+:mod:`kinematics._kernels_mech`, :mod:`errors._kernels`; parallel over points, no fastmath,
+compiled once and cached on disk). numba is imported only when a kernel is first
 wanted, never when :mod:`kinematics` or :mod:`errors` is imported.
 
 Loading numba and its cached kernels costs a process 0.6-0.7 s of CPU once (importing numba,

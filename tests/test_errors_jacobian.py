@@ -224,7 +224,8 @@ def test_wanted_columns_are_the_full_jacobians_to_the_bit(geometry, rng, sources
 
     state = NominalState.from_motors(geometry, random_motors(geometry, rng, 40))
     rm = reading_model(InputModel.from_table(geometry, "actual", sources=sources))
-    assert np.array_equal(reading_covariance(state, rm), reading_covariance(state, rm, reading_jacobian(state)))
+    full_g = reading_jacobian(state)
+    assert np.array_equal(reading_covariance(state, rm), reading_covariance(state, rm, full_g))
     base = np.concatenate([INDEX.pivot.ravel(), INDEX.length])
     asks = [np.concatenate([base, INDEX.bore.ravel()]), np.concatenate([base, [INDEX.etheta]]), INDEX.thermal,
             np.ravel(INDEX.rotation), np.arange(N_PARAMETERS)]
