@@ -34,13 +34,13 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy import stats
 
 from errors import InputModel, NominalState, ReadingModel, detection_power, fault_statistic
 from kinematics import LEGS, Geometry, inverse, lengths_from_lasers, measuring_points
 
 from .. import Perturbation, SimInputError, task_seeds
 from ..faults import Fault, measure_with_fault
+from ._scipy import stats as _stats
 
 __all__ = ["FaultROC", "fault_roc", "CalibratedAlarm", "calibrated_alarm", "CALIBRATED_FAULTS", "random_part", "noise_model", "DEFAULT_FAULTS", "DEFAULT_ALPHAS",
            "clopper_pearson"]
@@ -57,8 +57,8 @@ _CONFIDENCE = 0.99
 def clopper_pearson(k: int, n: int, confidence: float = _CONFIDENCE) -> tuple:
     """The exact central binomial interval of a rate from ``k`` of ``n``."""
     a = 1.0 - confidence
-    lo = 0.0 if k == 0 else float(stats.beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(stats.beta.ppf(1 - a / 2, k + 1, n - k))
+    lo = 0.0 if k == 0 else float(_stats().beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(_stats().beta.ppf(1 - a / 2, k + 1, n - k))
     return lo, hi
 
 
@@ -169,8 +169,8 @@ def fault_roc(geometry: Geometry, *, values: str = "actual", machines: int = 200
                 dof = 2 if kind == "laser_dropout" else 3
                 predicted = np.mean(pred[(kind, size)], axis=0)
                 for a_i, alpha in enumerate(alphas):
-                    free = int(np.sum(chi2[None] > stats.chi2.ppf(1 - alpha, 3)))
-                    hit = int(np.sum(c > stats.chi2.ppf(1 - alpha, dof)))
+                    free = int(np.sum(chi2[None] > _stats().chi2.ppf(1 - alpha, 3)))
+                    hit = int(np.sum(c > _stats().chi2.ppf(1 - alpha, dof)))
                     rows.append({"fault": kind, "size_m": size, "calibrated": cal, "alpha": alpha, "dof": dof,
                                  "false_alarm_rate": free / machines, "power": hit / machines,
                                  "false_alarm_interval": list(clopper_pearson(free, machines)),
@@ -234,8 +234,8 @@ def calibrated_alarm(geometry: Geometry, *, values: str = "actual", seed: int = 
     rows = []
     for j, (kind, size) in enumerate((kind, size) for kind, sizes in faults for size in sizes):
         for alpha in alphas:
-            n_free = [int(np.sum(r[0] > stats.chi2.ppf(1 - alpha, 3))) for r in runs]
-            hits = [int(np.sum(r[1][j][0] > stats.chi2.ppf(1 - alpha, r[1][j][1]))) for r in runs]
+            n_free = [int(np.sum(r[0] > _stats().chi2.ppf(1 - alpha, 3))) for r in runs]
+            hits = [int(np.sum(r[1][j][0] > _stats().chi2.ppf(1 - alpha, r[1][j][1]))) for r in runs]
             row = {"fault": kind, "size_m": size, "calibrated": "calibration", "alpha": float(alpha),
                    "dof": int(max(np.max(r[1][j][1]) for r in runs)),
                    "false_alarm_rate": sum(n_free) / total, "power": sum(hits) / total,
