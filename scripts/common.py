@@ -193,6 +193,7 @@ class Heartbeat:
         self.name, self.interval = name, interval
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._beat, daemon=True)
+        self._thread.fork_safe = True  # sim.executor may fork its workers beside it (its docstring)
         self._t0 = time.monotonic()
 
     def _beat(self):

@@ -93,6 +93,14 @@ def _preload(modules) -> list:
     return [importlib.import_module(m).__name__ for m in modules]
 
 
+def _only_fork_safe_threads() -> bool:
+    """Whether every other Python thread of this process is marked ``fork_safe`` (a thread that
+    holds nothing a forked child uses, e.g. the command line's heartbeat, which only waits on its
+    own event and writes a line after 20 s of silence, long after the workers are forked here)."""
+    me = threading.current_thread()
+    return all(t is me or getattr(t, "fork_safe", False) for t in threading.enumerate())
+
+
 def _native_pool_running() -> bool:
     """Whether this process runs a native thread pool that a fork must not inherit: numba's
     parallel kernels' (its GNU OpenMP layer terminates a forked child: "fork() called from a
@@ -140,7 +148,7 @@ class Executor:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
 
-            method = "fork" if threading.active_count() == 1 and not _native_pool_running() else "forkserver"
+            method = "fork" if _only_fork_safe_threads() and not _native_pool_running() else "forkserver"
             ctx = multiprocessing.get_context(method)
             if method == "forkserver":
                 ctx.set_forkserver_preload(modules)

@@ -148,3 +148,29 @@ def test_local_workers_start_after_numba_parallel_kernels_ran():
     assert parallel is not None and parallel._is_initialized  # the pool is running in this process
     with executor(2) as ex:
         assert ex.map(_parallel_kernel, [0, 1])[0] == here
+
+
+def test_workers_fork_beside_a_fork_safe_thread_only():
+    """A thread marked ``fork_safe`` (the command line's heartbeat) leaves the workers forked from
+    this process; any other thread sends them to a fork server. Both pools run tasks."""
+    import threading
+
+    from sim.executor import _native_pool_running
+
+    stop = threading.Event()
+    for safe in (True, False):
+        t = threading.Thread(target=stop.wait, daemon=True)
+        t.fork_safe = safe
+        t.start()
+        try:
+            with executor(2) as ex:
+                method = ex._pool._mp_context.get_start_method()
+                assert ex.submit(sum, [1, 2, 3]).result() == 6
+        finally:
+            stop.set()
+            t.join()
+            stop.clear()
+        if not _native_pool_running():  # (a numba pool in this process sends them to one anyway)
+            assert method == ("fork" if safe else "forkserver")
+        else:
+            assert method == "forkserver"
