@@ -519,42 +519,6 @@ def _check_scan(args) -> None:
             raise UsageError(f"--{name} must be > 0, got {values}")
 
 
-def _scan(args, g, vm, settings, speeds_m_s, progress=None):
-    """Each trajectory at each speed: the run's dynamic error (whole run, and its cruise), and
-    the runs."""
-    import kinematics as kin
-    from sim import dynamic_error, run_trajectory, scan_trajectory
-
-    dt = settings.timestep
-    out, runs = {}, {}
-    total, done = len(args.trajectories) * len(speeds_m_s), 0
-    for kind in args.trajectories:
-        rows = {k: [] for k in ("max_dynamic_error_m", "rms_dynamic_error_m", "max_tip_error_m", "rms_tip_error_m",
-                                "max_deflection_m", "cruise_max_dynamic_error_m", "ramp_s", "length_m",
-                                "peak_acceleration_m_s2")}
-        for v in speeds_m_s:
-            tr = scan_trajectory(g, kind, v, dt, duration=args.duration, accel=args.accel, radius=args.radius * 1e-3)
-            kin.inverse(g, tr.tips[[0, len(tr.tips) // 2, -1]])  # outside the workspace: OutOfWorkspace
-            run = run_trajectory(vm, tr, noise=False)
-            e = dynamic_error(vm, run, mode=args.mode)
-            summary = e.summary()
-            start = round(0.05 / dt) + round(tr.ramp / dt)  # the hold, then the ramp: the cruise follows
-            cruise = (e.index >= start) & (e.index <= start + round(args.duration / dt))
-            for key, value in summary.items():
-                rows[key].append(value)
-            rows["cruise_max_dynamic_error_m"].append(float(np.linalg.norm(e.dynamic[cruise], axis=-1).max())
-                                                      if cruise.any() else 0.0)
-            rows["ramp_s"].append(tr.ramp)
-            rows["length_m"].append(float(v * (args.duration + tr.ramp)))
-            rows["peak_acceleration_m_s2"].append(float(math.pi * v / (2 * tr.ramp)))
-            runs[kind, v] = run
-            done += 1
-            if progress is not None:
-                progress(done, total)
-        out[kind] = rows
-    return out, runs
-
-
 class _MujocoWarningsAsErrors:
     """MuJoCo prints its warnings (an unstable simulation, ...) to stderr itself; a dynamic run
     raises them as ``sim.SimulationWarning`` (one line, exit 2): the printout is silenced here."""
@@ -577,6 +541,8 @@ def _speed_settings(args, g):
 
 
 def run_speed(args) -> int:
+    from sim import scan_errors
+
     _check_scan(args)
     g = load(args)
     speeds = sorted(v * 1e-3 for v in args.speeds)
@@ -586,7 +552,8 @@ def run_speed(args) -> int:
         settings, vm = _speed_settings(args, g)
         progress = Progress("dynamics speed")
         with _MujocoWarningsAsErrors():
-            rows, runs = _scan(args, g, vm, settings, speeds, progress)
+            rows, runs = scan_errors(vm, args.trajectories, speeds, duration=args.duration, accel=args.accel,
+                                     radius=args.radius * 1e-3, mode=args.mode, progress=progress)
         progress.close()
         out = {"speeds_m_s": speeds, "trajectories": rows, "mode": args.mode, "frame": args.frame,
                "integrator": settings.integrator, "timestep_s": settings.timestep, "duration_s": args.duration,
@@ -621,74 +588,6 @@ def run_speed(args) -> int:
         if path:
             print(f"{name} {path}")
     return 0
-
-
-def _limit(xs, errors, threshold):
-    """The largest x (ascending xs) up to which every error is <= threshold, interpolated log-log
-    to the crossing; (value, bound): bound "at" (a crossing), "above" (none failed: at least the
-    largest x), "below" (the smallest x fails already)."""
-    e = np.maximum(np.asarray(errors, float), 1e-300)
-    bad = np.flatnonzero(e > threshold)
-    if bad.size == 0:
-        return float(xs[-1]), "above"
-    k = int(bad[0])
-    if k == 0:
-        return float(xs[0]), "below"
-    lx, le = np.log([xs[k - 1], xs[k]]), np.log([e[k - 1], e[k]])
-    return float(np.exp(lx[0] + (math.log(threshold) - le[0]) * (lx[1] - lx[0]) / (le[1] - le[0]))), "at"
-
-
-def _move_errors(args, g, vm, settings, accels):
-    """Moves along x through home with 0.2 s sin^2 ramps at peak accelerations ``accels`` (the
-    cruise speed 2 a T / pi, 50 ms at it: the move's length v (T + 50 ms), 32 mm at 1 m/s^2,
-    proportional to a): each move's largest dynamic error while moving, and the moves' lengths."""
-    import kinematics as kin
-    from sim import dynamic_error, move_trajectory, run_trajectory
-
-    dt, ramp = settings.timestep, 0.2
-    home = kin.home_pose(g).tip
-    out, lengths = [], []
-    for a in accels:
-        v = 2 * a * ramp / math.pi
-        length = v * (ramp + 0.05)
-        lengths.append(length)
-        tr = move_trajectory(g, home - [length / 2, 0, 0], home + [length / 2, 0, 0], v, dt, ramp=ramp, dwell=0.02)
-        kin.inverse(g, tr.tips[[0, -1]])
-        run = run_trajectory(vm, tr, noise=False)
-        out.append(dynamic_error(vm, run, mode=args.mode).summary()["max_dynamic_error_m"])
-    return np.array(out), lengths
-
-
-def _wait(args, g, vm, settings, thresholds):
-    """After a 10 mm move at ``--move-accel`` and 50 mm/s: the time from the move's end until the
-    dynamic error stays below each threshold (0.5 ms samples over 0.3 s; NaN: not within it)."""
-    import kinematics as kin
-    from sim import dynamic_error, move_trajectory, run_trajectory
-
-    dt = settings.timestep
-    home = kin.home_pose(g).tip
-    length, v = 0.01, min(0.05, math.sqrt(2 * args.move_accel * 0.01 / math.pi))
-    ramp = math.pi * v / (2 * args.move_accel)
-    dwell = 0.3
-    tr = move_trajectory(g, home - [length / 2, 0, 0], home + [length / 2, 0, 0], v, dt, ramp=ramp, dwell=dwell)
-    run = run_trajectory(vm, tr, noise=False)
-    end = len(tr.times) - round(dwell / dt) - 1
-    idx = np.arange(end, len(tr.times), max(1, round(5e-4 / dt)))
-    e = np.linalg.norm(dynamic_error(vm, run, mode=args.mode, index=idx).dynamic, axis=-1)
-    waits = []
-    for t in thresholds:
-        out = np.flatnonzero(e > t)
-        if out.size == 0:
-            waits.append(0.0)
-        elif out[-1] >= len(idx) - 2:
-            waits.append(float("nan"))
-        else:
-            waits.append(float(run.times[idx[out[-1] + 1]] - run.times[end]))
-    events = [(end, "the move ends")] + [(int(idx[np.flatnonzero(e > t)[-1] + 1]) if np.any(e > t) else end,
-                                          f"dynamic error below {t * 1e9:.3g} nm from here")
-                                         for t, w in zip(thresholds, waits) if math.isfinite(w)]
-    return {"move_m": length, "speed_m_s": v, "peak_acceleration_m_s2": args.move_accel, "ramp_s": ramp,
-            "max_dynamic_error_after_m": float(e.max())}, waits, (run, events)
 
 
 def run_envelope(args) -> int:
@@ -730,6 +629,7 @@ def run_envelope(args) -> int:
 def _envelope(args, g):
     import kinematics as kin
     from errors import InputModel, NominalState, analytic_model
+    from sim import largest_below, move_errors, scan_errors, wait_after_move
 
     speeds = sorted(v * 1e-3 for v in args.speeds)
     accels = sorted(args.accels)
@@ -740,15 +640,16 @@ def _envelope(args, g):
     progress = Progress("dynamics envelope")
     thresholds = [args.fraction * sigma[t] for t in ("design", "actual")]
     with _MujocoWarningsAsErrors():
-        rows, _ = _scan(args, g, vm, settings, speeds, progress)
+        rows, _ = scan_errors(vm, args.trajectories, speeds, duration=args.duration, accel=args.accel,
+                              radius=args.radius * 1e-3, mode=args.mode, progress=progress)
         scan = np.max([rows[k]["cruise_max_dynamic_error_m"] for k in args.trajectories], axis=0)
-        moves, move_lengths = _move_errors(args, g, vm, settings, accels)
-        move, waits, (run, events) = _wait(args, g, vm, settings, thresholds)
+        moves, move_lengths = move_errors(vm, accels, mode=args.mode)
+        move, waits, (run, events) = wait_after_move(vm, thresholds, move_accel=args.move_accel, mode=args.mode)
     progress.close()
     tables = {}
     for (t, thr), wait in zip(zip(("design", "actual"), thresholds), waits):
-        vmax, vb = _limit(speeds, scan, thr)
-        amax, ab = _limit(accels, moves, thr)
+        vmax, vb = largest_below(speeds, scan, thr)
+        amax, ab = largest_below(accels, moves, thr)
         tables[t] = {"am_sigma_m": sigma[t], "threshold_m": thr, "speed_limit_m_s": vmax, "speed_limit_bound": vb,
                      "acceleration_limit_m_s2": amax, "acceleration_limit_bound": ab, "wait_after_move_s": wait}
     out = {"mode": args.mode, "frame": args.frame, "fraction": args.fraction, "tables": tables,

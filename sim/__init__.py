@@ -44,6 +44,7 @@ from .rrd import (VIBRATION_MAGNIFICATION, log_elastic, log_run, log_vibration, 
                   write_reversal_rrd, write_rrd)
 from .seeding import independent_seeds
 from .statics import ComplianceSurvey, Equilibria, compliance_survey, equilibria, leg_shapes, twin_compliance
+from .dynamic_studies import largest_below, move_errors, scan_errors, wait_after_move
 from .trajectories import SCANS, TRAJECTORIES, Trajectory
 from .trajectories import scan as scan_trajectory
 from .trajectories import move as move_trajectory
@@ -65,5 +66,5 @@ __all__ = [
     "write_reversal_rrd", "write_modes_rrd",
     "independent_seeds",
     "ComplianceSurvey", "Equilibria", "compliance_survey", "equilibria", "leg_shapes", "twin_compliance",
-    "SCANS", "TRAJECTORIES", "Trajectory", "scan_trajectory", "build_trajectory", "move_trajectory",
+    "scan_errors", "largest_below", "move_errors", "wait_after_move", "SCANS", "TRAJECTORIES", "Trajectory", "scan_trajectory", "build_trajectory", "move_trajectory",
 ]
