@@ -115,6 +115,13 @@ def register(sub) -> None:
                            help="machine file (default: models/machine.toml, the nominal machine)")
 
 
+def _print_outputs(args) -> None:
+    """The text output's last lines: the files a study wrote (``--png``, ``--rrd``)."""
+    for name, path in (("figure", args.png), ("recording", args.rrd)):
+        if path:
+            print(f"{name} {path}")
+
+
 def _twin(g, frame="rigid", **overrides):
     from sim import ModelSettings, VirtualMachine
 
@@ -173,9 +180,7 @@ def run_modes(args) -> int:
         grid = [f for f in out["map"]["grid"]["twin_first_hz"] if f is not None]
         print(f"first frequency over the xy plane at the home height ({len(grid)} reachable grid points, pitch "
               f"{args.map_pitch_mm:g} mm): twin {min(grid):.2f} .. {max(grid):.2f} Hz")
-    for name in ("png", "rrd"):
-        if getattr(args, name):
-            print(f"{'figure' if name == 'png' else 'recording'} {getattr(args, name)}")
+    _print_outputs(args)
     return 0
 
 
@@ -280,10 +285,7 @@ def run_settle(args) -> int:
         print(f"  {r['move_m'] * 1e3:7.2f} mm at {r['speed_m_s'] * 1e3:.1f} mm/s: settle "
               f"{t['1e-06'] * 1e3:.1f} ms (1 um), {t['1e-07'] * 1e3:.1f} ms (0.1 um); "
               f"rests {r['final_offset_m'] * 1e6:.3f} um from the target")
-    if args.png:
-        print(f"figure {args.png}")
-    if args.rrd:
-        print(f"recording {args.rrd}")
+    _print_outputs(args)
     return 0
 
 
@@ -368,10 +370,7 @@ def run_reversal(args) -> int:
               f"{int(np.sum(ok > 0.05))} of {ok.size} above 5 %" + (f" ({missing} without a closed form)" if missing else ""))
     else:
         print(f"  no closed form along x, y ({missing} cases: the unloaded carriages may end inside their gaps)")
-    if args.png:
-        print(f"figure {args.png}")
-    if args.rrd:
-        print(f"recording {args.rrd}")
+    _print_outputs(args)
     return 0
 
 
@@ -584,9 +583,7 @@ def run_speed(args) -> int:
                   f"{r['cruise_max_dynamic_error_m'][k] * 1e9:9.3f}"
                   f" nm); tip error max {r['max_tip_error_m'][k] * 1e9:9.3f} nm; deflection max "
                   f"{r['max_deflection_m'][k] * 1e6:.3f} um")
-    for name, path in (("figure", args.png), ("recording", args.rrd)):
-        if path:
-            print(f"{name} {path}")
+    _print_outputs(args)
     return 0
 
 
@@ -620,9 +617,7 @@ def run_envelope(args) -> int:
               f"{words[r['acceleration_limit_bound']]} {r['acceleration_limit_m_s2']:.3g} m/s^2, wait "
               f"{'> 300' if math.isnan(wait) else f'{wait * 1e3:.1f}'} ms after a 10 mm move at "
               f"{args.move_accel:g} m/s^2")
-    for name, path in (("figure", args.png), ("recording", args.rrd)):
-        if path:
-            print(f"{name} {path}")
+    _print_outputs(args)
     return 0
 
 

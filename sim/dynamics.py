@@ -209,6 +209,18 @@ def _springs(vm):
     return springs
 
 
+def _loop_rows(m, d) -> np.ndarray:
+    """The loops' 9 rows of the constraint Jacobian (9, nv), dense whatever the model's storage
+    (the first rows of ``efc_J``: the three ball-joint equalities, as the template checks)."""
+    import mujoco
+
+    if mujoco.mj_isSparse(m):
+        jac = np.zeros((d.nefc, m.nv))
+        mujoco.mju_sparse2dense(jac, d.efc_J, d.efc_J_rownnz, d.efc_J_rowadr, d.efc_J_colind)
+        return jac[:9]
+    return d.efc_J[:9 * m.nv].reshape(9, m.nv).copy()
+
+
 def static_load(vm: VirtualMachine) -> np.ndarray:
     """The force (3,) N each motor slide must apply to hold ``vm``'s current state at rest:
     gravity (and the passive forces) on the free DOFs balanced by the loops' constraint forces
@@ -224,12 +236,7 @@ def static_load(vm: VirtualMachine) -> np.ndarray:
     _springs(vm)
     mujoco.mj_forward(m, d)
     lay = vm._layout
-    jac = np.zeros((d.nefc, m.nv))
-    if mujoco.mj_isSparse(m):
-        mujoco.mju_sparse2dense(jac, d.efc_J, d.efc_J_rownnz, d.efc_J_rowadr, d.efc_J_colind)
-    else:
-        jac = d.efc_J.reshape(d.nefc, m.nv).copy()
-    j = jac[:9]
+    j = _loop_rows(m, d)
     load = d.qfrc_bias - d.qfrc_passive
     # the elastic frame: more free DOFs than loop rows, the balance consistent at its equilibrium
     f = np.linalg.lstsq(j[:, lay.free].T, load[lay.free], rcond=None)[0]
@@ -595,12 +602,7 @@ def mechanism_inertia(vm: VirtualMachine, motors) -> tuple[np.ndarray, np.ndarra
     d.qvel[:] = 0.0
     mujoco.mj_forward(m, d)
     lay = vm._layout
-    jac = np.zeros((d.nefc, m.nv))
-    if mujoco.mj_isSparse(m):
-        mujoco.mju_sparse2dense(jac, d.efc_J, d.efc_J_rownnz, d.efc_J_rowadr, d.efc_J_colind)
-    else:
-        jac = d.efc_J.reshape(d.nefc, m.nv).copy()
-    j = jac[:9]
+    j = _loop_rows(m, d)
     motor_v = [int(m.joint(f"motor_{leg}").dofadr[0]) for leg in "abc"]
     t = np.zeros((m.nv, 3))
     t[motor_v, np.arange(3)] = 1.0

@@ -61,7 +61,7 @@ from .identifiability import Identifiability, analyse
 from .jacobians import bore_jacobian, identification_jacobian
 from .model import (_SIGMA_FLOOR, BORE_NAMES, GEOMETRY_PARAMETER_NAMES, CalibrationData, geometry_from_vector,
                     geometry_vector, parameter_scale, predict)
-from .solve import Calibration
+from .solve import Calibration, free_parameters
 
 __all__ = ["FUSED_RESIDUALS", "fused_weights", "fused_residuals", "fused_identifiability", "fused_calibrate"]
 
@@ -171,14 +171,8 @@ def fused_calibrate(prior: Geometry, data: CalibrationData, *, reference: bool =
     b0 = np.zeros(6) if bore_offsets else None
     ident = fused_identifiability(prior, data, reference=reference, bore=b0, rtol=rtol, max_sigma=max_sigma)
     names = ident.names
-    fix = ident.fixed if fixed is None else tuple(fixed)
-    unknown = [f for f in fix if f not in names]
-    if unknown:
-        raise IdentificationError(f"unknown parameter names {unknown}; expected {names}")
-    free = np.array([nm not in fix for nm in names])
+    fix, free, scale, v0 = free_parameters(prior, ident, fixed)
     nf = int(free.sum())
-    scale = np.concatenate([parameter_scale(prior), np.ones(len(names) - 21)])
-    v0 = np.concatenate([geometry_vector(prior), np.zeros(len(names) - 21)])
     w = fused_weights(data, reference)
     k = len(w)
 

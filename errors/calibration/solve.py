@@ -72,6 +72,22 @@ class Calibration:
             object.__setattr__(self, "residuals", ENCODER_RESIDUALS)
 
 
+def free_parameters(prior: Geometry, ident: Identifiability, fixed=None):
+    """The parameters an identification holds and fits: ``(fix, free, scale, v0)``, the names
+    held (``fixed``, or the unidentifiable ones ``ident`` found), the mask (len(ident.names),) of
+    the free ones, each parameter's scale (the geometry's, 1 for bore offsets) and the prior's
+    vector (bore offsets 0). An unknown name in ``fixed`` is an IdentificationError."""
+    names = ident.names
+    fix = ident.fixed if fixed is None else tuple(fixed)
+    unknown = [f for f in fix if f not in names]
+    if unknown:
+        raise IdentificationError(f"unknown parameter names {unknown}; expected {names}")
+    free = np.array([nm not in fix for nm in names])
+    scale = np.concatenate([parameter_scale(prior), np.ones(len(names) - 21)])
+    v0 = np.concatenate([geometry_vector(prior), np.zeros(len(names) - 21)])
+    return fix, free, scale, v0
+
+
 def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, bore_offsets: bool = False,
               rtol: float = 1e-8, max_sigma: float = 1e-3) -> Calibration:
     """Identify all identifiable parameters from ``data``, starting at (and fixing others to) ``prior``.
@@ -98,13 +114,7 @@ def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, bore_offset
     b0 = np.zeros(6) if bore_offsets else None
     ident = identifiability(prior, data, bore=b0, rtol=rtol, max_sigma=max_sigma)
     names = ident.names
-    fix = ident.fixed if fixed is None else tuple(fixed)
-    unknown = [f for f in fix if f not in names]
-    if unknown:
-        raise IdentificationError(f"unknown parameter names {unknown}; expected {names}")
-    free = np.array([nm not in fix for nm in names])
-    scale = np.concatenate([parameter_scale(prior), np.ones(len(names) - 21)])
-    v0 = np.concatenate([geometry_vector(prior), np.zeros(len(names) - 21)])
+    fix, free, scale, v0 = free_parameters(prior, ident, fixed)
     w = data.weights()
     obs = np.concatenate([data.tip_cmm, data.lasers], axis=-1)
 
