@@ -19,3 +19,15 @@ def random_motors(geometry, rng, n, max_tilt_deg=29.0):
     from kinematics import random_configurations
 
     return random_configurations(geometry, rng, n, max_tilt=np.radians(max_tilt_deg))
+
+
+def numpy_and_kernel(fn, *args, **kw):
+    """``fn(*args, **kw)`` on the numpy reference path and on the compiled kernels
+    (``kinematics.jit.policy`` "0" then "1"): (reference, fast)."""
+    from kinematics import jit
+
+    with jit.policy("0"):
+        ref = fn(*args, **kw)
+    with jit.policy("1"):
+        fast = fn(*args, **kw)
+    return ref, fast

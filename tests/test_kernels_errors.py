@@ -14,6 +14,7 @@ from errors import montecarlo as mcm
 from errors.parameters import N_PARAMETERS
 from errors.jacobian import input_maps
 from kinematics import forward, jit, measuring_points, trilateration_jacobians
+from conftest import numpy_and_kernel
 
 pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 SEED = 4321
@@ -178,10 +179,7 @@ def test_mc_and_am_kernels_handle_a_single_point(state, geometry):
     grid = state[:12]
     grid = NominalState(geometry, *(a.reshape((3, 4) + a.shape[1:]) for a in
                                     (grid.tip, grid.motors, grid.pivots, grid.lengths)))
-    with jit.policy("0"):
-        ref = analytic_model(grid, inputs)
-    with jit.policy("1"):
-        fast = analytic_model(grid, inputs)
+    ref, fast = numpy_and_kernel(analytic_model, grid, inputs)
     assert fast.jacobian.shape == (3, 4, 3, N_PARAMETERS) and fast.semi_axes.shape == (3, 4, 3)
     _close(ref.covariance, fast.covariance)
     _close(ref.semi_axes, fast.semi_axes)

@@ -5,16 +5,9 @@ import pytest
 
 from kinematics import NoIntersection, SingularConfiguration, jit, trilaterate, trilateration_jacobians
 from kinematics.linalg import DEGENERATE, eigvalsh3
+from conftest import numpy_and_kernel
 
 pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
-
-
-def _both(fn, *args, **kw):
-    with jit.policy("0"):
-        ref = fn(*args, **kw)
-    with jit.policy("1"):
-        fast = fn(*args, **kw)
-    return ref, fast
 
 
 def _configurations(geometry, rng, n):
@@ -34,7 +27,7 @@ def _configurations(geometry, rng, n):
 
 def test_trilaterate_kernel_equals_numpy_with_bad_points(geometry, rng):
     pivots, lengths, bad = _configurations(geometry, rng, 4000)
-    (tip0, ok0), (tip1, ok1) = _both(trilaterate, pivots, lengths, strict=False)
+    (tip0, ok0), (tip1, ok1) = numpy_and_kernel(trilaterate, pivots, lengths, strict=False)
     assert np.array_equal(ok0, ok1)
     assert not ok1[bad.ravel()].any() and ok1.sum() == 4000 - bad.size
     assert np.all(np.isnan(tip1[~ok1]))
@@ -60,22 +53,22 @@ def test_trilaterate_kernel_shapes_and_strict_results(geometry, rng):
     pivots, lengths, bad = _configurations(geometry, rng, 240)
     keep = np.setdiff1d(np.arange(240), bad.ravel())[:120]
     p, l = pivots[keep].reshape(2, 3, 20, 3, 3), lengths[keep].reshape(2, 3, 20, 3)
-    ref, fast = _both(trilaterate, p, l)
+    ref, fast = numpy_and_kernel(trilaterate, p, l)
     assert fast.shape == (2, 3, 20, 3)
     assert np.max(np.abs(fast - ref)) <= 1e-12 * np.max(np.abs(ref))
-    ref, fast = _both(trilaterate, p[0, 0, 0], l[0, 0, 0])  # a single point
+    ref, fast = numpy_and_kernel(trilaterate, p[0, 0, 0], l[0, 0, 0])  # a single point
     assert fast.shape == (3,) and np.max(np.abs(fast - ref)) <= 1e-12 * np.max(np.abs(ref))
 
 
 def test_trilateration_jacobians_kernel_equals_numpy(geometry, rng):
     pivots, lengths, bad = _configurations(geometry, rng, 3000)
     tip, ok = trilaterate(pivots, lengths, strict=False)
-    (dl0, dp0), (dl1, dp1) = _both(trilateration_jacobians, tip[ok], pivots[ok], lengths[ok])
+    (dl0, dp0), (dl1, dp1) = numpy_and_kernel(trilateration_jacobians, tip[ok], pivots[ok], lengths[ok])
     assert dl1.shape == dl0.shape and dp1.shape == dp0.shape
     for a, b in ((dl0, dl1), (dp0, dp1)):
         assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))
     # broadcasting of a single tip against many pivots
-    (dl0, dp0), (dl1, dp1) = _both(trilateration_jacobians, tip[0], pivots[:50], lengths[:50])
+    (dl0, dp0), (dl1, dp1) = numpy_and_kernel(trilateration_jacobians, tip[0], pivots[:50], lengths[:50])
     assert dp1.shape == (50, 3, 3, 3) and np.allclose(dp1, dp0, rtol=0, atol=1e-12 * np.abs(dp0).max())
 
 

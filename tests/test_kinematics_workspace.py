@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from kinematics import compute_workspace, forward, jit, largest_cube, measuring_points, reachable
+from conftest import numpy_and_kernel
 
 
 @pytest.fixture(scope="module")
@@ -62,14 +63,6 @@ def test_bad_resolution_raises(geometry):
 needs_numba = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 
 
-def _both(fn, *args, **kw):
-    with jit.policy("0"):
-        ref = fn(*args, **kw)
-    with jit.policy("1"):
-        fast = fn(*args, **kw)
-    return ref, fast
-
-
 @needs_numba
 @pytest.mark.parametrize("tilt_limit", [True, False])
 def test_workspace_kernel_equals_numpy(geometry, tilt_limit):
@@ -94,7 +87,7 @@ def test_reachable_kernel_equals_numpy(geometry, rng):
     tips = home + rng.uniform(-0.1, 0.1, size=(3000, 3))
     starts = [None, rng.uniform(-0.01, 0.01, size=(3000, 3))]
     for initial in starts:
-        (ok0, z0, rej0), (ok1, z1, rej1) = _both(reachable, geometry, tips, initial=initial)
+        (ok0, z0, rej0), (ok1, z1, rej1) = numpy_and_kernel(reachable, geometry, tips, initial=initial)
         assert np.array_equal(ok0, ok1) and 0 < ok1.sum() < len(tips)
         assert list(rej0) == list(rej1)
         for name in rej0:
@@ -106,11 +99,11 @@ def test_reachable_kernel_equals_numpy(geometry, rng):
     # rejected point breaks may differ there: the numpy reference's law-of-cosines Newton runs until
     # every row of its batch converges, so its ill-conditioned rows depend on the batch around them
     wide = home + rng.uniform(-0.2, 0.2, size=(3000, 3))
-    (ok0, _, rej0), (ok1, _, rej1) = _both(reachable, geometry, wide)
+    (ok0, _, rej0), (ok1, _, rej1) = numpy_and_kernel(reachable, geometry, wide)
     assert np.array_equal(ok0, ok1) and ok1.any()
     assert rej1["no_solution"].any() and rej1["singularity"].any() and rej1["joint_tilt"].any()
     # shapes: a batch of any shape, one point
-    (ok0, z0, _), (ok1, z1, rej1) = _both(reachable, geometry, tips[:24].reshape(2, 3, 4, 3))
+    (ok0, z0, _), (ok1, z1, rej1) = numpy_and_kernel(reachable, geometry, tips[:24].reshape(2, 3, 4, 3))
     assert ok1.shape == (2, 3, 4) and z1.shape == (2, 3, 4, 3) and rej1["leg_length"].shape == (2, 3, 4)
     assert np.array_equal(ok0, ok1) and np.nanmax(np.abs(z1 - z0)) <= 1e-12
     with jit.policy("1"), pytest.raises(ValueError, match="tip"):

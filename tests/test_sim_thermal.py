@@ -60,18 +60,24 @@ def motors(geometry):
                            random_motors(geometry, np.random.default_rng(7), 6)])
 
 
-@pytest.mark.parametrize("field", [UNIFORM, GRADIENT], ids=["uniform", "gradient"])
-def test_each_part_is_one_field_grown_by_alpha_l_dt(geometry, motors, field):
-    """The compiled model's fields after the thermal edit minus as loaded: the base and the guide's
-    home point (carriage body_pos), the encoder scale (|jnt_axis|: slide travel per encoder unit),
-    the hub (leg body_pos), the tube (reflector geom_pos) and the laser mount (laser site_pos)."""
-    tmpl = template(geometry)
+def _thermal_edit(geometry, field, motors, frame):
+    """The loaded model of ``frame``'s template, the thermal plan of ``field`` at ``motors``, each
+    part's expected growth and the nominal tips."""
+    tmpl = template(geometry, frame=frame)
     eng = Engine(tmpl)
     eng.load(Perturbation.none())
     m0 = eng.model
     tips = kin.forward(geometry, motors).tip
     plan = thermal_plan(m0, tmpl.ids, geometry, field, motors, tips, np.zeros(len(motors)))
-    want = _expected(geometry, field, motors, tips)
+    return m0, plan, _expected(geometry, field, motors, tips), tips
+
+
+@pytest.mark.parametrize("field", [UNIFORM, GRADIENT], ids=["uniform", "gradient"])
+def test_each_part_is_one_field_grown_by_alpha_l_dt(geometry, motors, field):
+    """The compiled model's fields after the thermal edit minus as loaded: the base and the guide's
+    home point (carriage body_pos), the encoder scale (|jnt_axis|: slide travel per encoder unit),
+    the hub (leg body_pos), the tube (reflector geom_pos) and the laser mount (laser site_pos)."""
+    m0, plan, want, tips = _thermal_edit(geometry, field, motors, "rigid")
     ids = plan.ids
     radial = geometry.pivot_home * [1, 1, 0] / np.linalg.norm(geometry.pivot_home[:, :2], axis=-1)[:, None]
     anchor = geometry.physics.guide_anchor
@@ -216,13 +222,7 @@ def test_the_elastic_frame_holds_each_expansion(geometry, motors, field):
     """The elastic frame's compiled model takes the same thermal edits (each part alpha L dT to 1e-12
     relative, restored exactly), and its weightless equilibrium (hinges straight) carries each
     expansion as the rigid frame does: pivots, reflectors, laser readings."""
-    tmpl = template(geometry, frame="elastic")
-    eng = Engine(tmpl)
-    eng.load(Perturbation.none())
-    m0 = eng.model
-    tips = kin.forward(geometry, motors).tip
-    plan = thermal_plan(m0, tmpl.ids, geometry, field, motors, tips, np.zeros(len(motors)))
-    want = _expected(geometry, field, motors, tips)
+    m0, plan, want, tips = _thermal_edit(geometry, field, motors, "elastic")
     ids = plan.ids
     for k in range(len(motors)):
         m = copy.copy(m0)
