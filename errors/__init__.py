@@ -1,14 +1,14 @@
 """Error model of the micro-CMM (paper §5.1): parameters, Jacobian, covariance, Monte Carlo.
 
-numpy and :mod:`kinematics` at import: importing this package loads neither scipy (imported
-where calibration needs it), mujoco, rerun nor numba (the compiled kernels, :mod:`errors._kernels_mc`
-and :mod:`errors._kernels_am`, load through :mod:`kinematics.jit` when a job is large enough).
+Importing the package loads none of its submodules: each public name loads the submodule that
+defines it at first use (:mod:`kinematics._lazy`, as in kinematics). The submodules need numpy and
+:mod:`kinematics`; none loads scipy (imported where calibration needs it), mujoco, rerun or numba
+(the compiled kernels, :mod:`errors._kernels_mc` and :mod:`errors._kernels_am`, load through
+:mod:`kinematics.jit` when a job is large enough).
 
 - :mod:`errors.parameters`   the parameters (Eq 11's 15, the bore offsets, the thermal terms), Table 1 (and
                              the sources beyond it) -> epsilon -> sigma (Eq 13)
 - :mod:`errors.thermal`      the thermal terms' map onto the inputs (the parts' expansion, alpha L dT)
-- :mod:`errors.components`   the real guides, joints and lasers: their parameters folded into the pivots and lengths
-- :mod:`errors.parameters`   the parameters (Eq 11's 15, the bore offsets), Table 1 -> epsilon -> sigma (Eq 13)
 - :mod:`errors.components`   the real guides, joints and lasers: their parameters folded into the pivots and lengths
 - :mod:`errors.model`        the nonlinear measuring model with the parameters as inputs
 - :mod:`errors.jacobian`     the analytic 3 x N Jacobian (Eq 11 and the bore offsets), every measuring mode
@@ -20,7 +20,6 @@ and :mod:`errors._kernels_am`, load through :mod:`kinematics.jit` when a job is 
 - :mod:`errors.budget`       the whole budget at the 30 measuring points (``tetracmm budget``)
 - :mod:`errors.exceptions`   InputError, FitError, IdentificationError (all TetracmmErrors)
 - :mod:`errors.calibration`  the calibration numerics (fits, identification, pose selection)
-- :mod:`errors.fused`        the fused six-sensor mode's weights, its Jacobian, the Cramer-Rao bound
 - :mod:`errors.alarm`        the fused residual's chi^2 fault alarm
 - :mod:`errors.compliance`   the elastic frame in closed form: the statically determinate tripod
 - :mod:`errors.compensation` the frame's deflection (gravity, a known tip force) compensated in the measuring modes
@@ -29,36 +28,41 @@ and :mod:`errors._kernels_am`, load through :mod:`kinematics.jit` when a job is 
 - :mod:`errors.dynamic_error` the quasi-static inertial and friction deflection of the moving frame
 """
 
-from .alarm import (FaultStatistic, SyntheticReadings, alarm_threshold, detection_power, fault_statistic,
-                    synthetic_readings)
-from .analytic import (K95_3D, NONLINEARITY_LIMIT, AnalyticResult, analytic_model, chi2_quantile,
-                       coverage_factor, ellipsoid_axes, height_nonlinearity, joint_covariance, mahalanobis2,
-                       normal_quantile, propagate)
-from .budget import PAPER_DESIGN_SIGMA, Budget, error_budget, paper_claim, probing_force_share
-from .exceptions import FitError, IdentificationError, InputError
-from .fused import (CramerRao, ReadingModel, cramer_rao, fused_estimate, fused_jacobian, fused_sensitivity,
-                    mechanism_jacobian, reading_covariance, reading_jacobian, reading_model)
-from .jacobian import input_maps, jacobian, numerical_jacobian
-from .model import NominalState, line_geometry, measured_tip, rotation_angle_jacobian
-from .montecarlo import MonteCarloResult, adaptive_monte_carlo, monte_carlo, numerical_tolerance
-from .parameters import (BORE_PARAMETER_NAMES, EXTRA_SOURCES, INDEX, MAPPINGS, N_PAPER_PARAMETERS, N_PARAMETERS,
-                         PAPER_PARAMETER_NAMES, PARAMETER_GROUPS, PARAMETER_NAMES, PARAMETER_UNITS, SOURCE_SETS,
-                         ROTATION_PARAMETER_NAMES, THERMAL_PARAMETER_NAMES, COMPONENT_PARAMETER_NAMES,
-                         ELASTIC_PARAMETER_NAMES, ErrorVector,
-                         InputModel, ParameterIndex, parameter_index)
-from .thermal import ThermalSensitivity, thermal_map, thermal_sensitivity
-from .components import (COMPONENT_SOURCES, component_epsilons, component_folding_map, fill_component_columns,
-                         fold_components)
-from .significance import AXES, Significance, Tightening, epsilon_for_sigma, significance, tightening
-from .comparison import SIGMA_AGREEMENT, Comparison, compare
-from .compensation import COMPENSATED_MODES, compensated_measure, elastic_angle_jacobian
-from .elastic import ELASTIC_MODES, elastic_angle_map
-from .compliance import FrameModel, TripodResponse, gravity_sag, relative_difference, respond, tip_compliance
-from .frame_modes import (LEG_MASS_MODELS, CoupledModes, TripodModes, coupled_modes, tripod_mass, tripod_modes,
-                          tripod_stiffness)
-from .dynamic_error import (DynamicErrorModel, RigidMotion, angular_jacobian, dynamic_error_model, estimate_error,
-                            friction_reversal, length_jacobian, rigid_motion, runner_friction_force,
-                            servo_friction_reversal, friction_load, backlash_reversal)
+from kinematics._lazy import lazy_package
+
+#: submodule -> the public names it defines (loaded at first use: kinematics._lazy)
+lazy_package(__name__, {
+    "alarm": ("FaultStatistic", "SyntheticReadings", "alarm_threshold", "detection_power", "fault_statistic",
+        "synthetic_readings"),
+    "analytic": ("K95_3D", "NONLINEARITY_LIMIT", "AnalyticResult", "analytic_model", "chi2_quantile",
+        "coverage_factor", "ellipsoid_axes", "height_nonlinearity", "joint_covariance", "mahalanobis2",
+        "normal_quantile", "propagate"),
+    "budget": ("PAPER_DESIGN_SIGMA", "Budget", "error_budget", "paper_claim", "probing_force_share"),
+    "exceptions": ("FitError", "IdentificationError", "InputError"),
+    "fused": ("CramerRao", "ReadingModel", "cramer_rao", "fused_estimate", "fused_jacobian", "fused_sensitivity",
+        "mechanism_jacobian", "reading_covariance", "reading_jacobian", "reading_model"),
+    "jacobian": ("input_maps", "jacobian", "numerical_jacobian"),
+    "model": ("NominalState", "line_geometry", "measured_tip", "rotation_angle_jacobian"),
+    "montecarlo": ("MonteCarloResult", "adaptive_monte_carlo", "monte_carlo", "numerical_tolerance"),
+    "parameters": ("BORE_PARAMETER_NAMES", "EXTRA_SOURCES", "INDEX", "MAPPINGS", "N_PAPER_PARAMETERS",
+        "N_PARAMETERS", "PAPER_PARAMETER_NAMES", "PARAMETER_GROUPS", "PARAMETER_NAMES", "PARAMETER_UNITS",
+        "SOURCE_SETS", "ROTATION_PARAMETER_NAMES", "THERMAL_PARAMETER_NAMES", "COMPONENT_PARAMETER_NAMES",
+        "ELASTIC_PARAMETER_NAMES", "ErrorVector", "InputModel", "ParameterIndex", "parameter_index"),
+    "thermal": ("ThermalSensitivity", "thermal_map", "thermal_sensitivity"),
+    "components": ("COMPONENT_SOURCES", "component_epsilons", "component_folding_map", "fill_component_columns",
+        "fold_components"),
+    "significance": ("AXES", "Significance", "Tightening", "epsilon_for_sigma", "significance", "tightening"),
+    "comparison": ("SIGMA_AGREEMENT", "Comparison", "compare"),
+    "compensation": ("COMPENSATED_MODES", "compensated_measure", "elastic_angle_jacobian"),
+    "elastic": ("ELASTIC_MODES", "elastic_angle_map"),
+    "compliance": ("FrameModel", "TripodResponse", "gravity_sag", "relative_difference", "respond",
+        "tip_compliance"),
+    "frame_modes": ("LEG_MASS_MODELS", "CoupledModes", "TripodModes", "coupled_modes", "tripod_mass",
+        "tripod_modes", "tripod_stiffness"),
+    "dynamic_error": ("DynamicErrorModel", "RigidMotion", "angular_jacobian", "dynamic_error_model",
+        "estimate_error", "friction_reversal", "length_jacobian", "rigid_motion", "runner_friction_force",
+        "servo_friction_reversal", "friction_load", "backlash_reversal"),
+})
 
 __all__ = [
     "FaultStatistic", "SyntheticReadings", "alarm_threshold", "detection_power", "fault_statistic",

@@ -12,7 +12,9 @@ ratio the issue's target is stated in:
   pivots, lengths: 15 float64 a point) and what it returns (Jacobian 3 N, covariance, sigma,
   volumetric, semi-axes, nonlinearity: 3 N + 17 a point) (target <= 20).
 - ``import_seconds``: best wall time of ``python -c "import kinematics, errors"`` against
-  ``python -c "import numpy"`` (target <= 0.3 s); ``cli_help_seconds`` the same for
+  ``python -c "import numpy"`` (target <= 0.3 s; the packages load their submodules at first
+  use, :mod:`kinematics._lazy`); ``import_all_seconds`` the same with every public name of both
+  loaded (what a program using all of them pays; no target); ``cli_help_seconds`` the same for
   ``tetracmm --help`` against ``python -c pass``; ``numba_load_seconds`` what a process pays
   once to import numba and load the cached kernels (a first trilateration with the kernels
   against one without).
@@ -155,6 +157,7 @@ def bench_startup(g, repeat: int):
     n = max(5, 2 * repeat)
     imp, imp_cpu = _wall("import kinematics, errors", n)
     bare, bare_cpu = _wall("import numpy", n)
+    full, full_cpu = _wall("import kinematics, errors\nfor p in (kinematics, errors):\n    [getattr(p, n) for n in p.__all__]", n)
     cli, cli_cpu = _wall("import sys; sys.argv = ['tetracmm', '--help']\nimport runpy\ntry:\n"
                          "    runpy.run_module('scripts.cli', run_name='__main__')\nexcept SystemExit:\n    pass", n)
     nothing, nothing_cpu = _wall("pass", n)
@@ -167,6 +170,9 @@ def bench_startup(g, repeat: int):
     without, without_cpu = _wall(first, max(3, repeat), env0)
     return [row("import_seconds", "python -c 'import kinematics, errors'", 1, imp, bare, "python -c 'import numpy'",
                 ratio=imp, ratio_of="seconds", target=("<=", 0.3), cpu_seconds=imp_cpu,
+                baseline_cpu_seconds=bare_cpu),
+            row("import_all_seconds", "every public name of kinematics and errors loaded", 1, full, bare,
+                "python -c 'import numpy'", ratio=full, ratio_of="seconds", cpu_seconds=full_cpu,
                 baseline_cpu_seconds=bare_cpu),
             row("cli_help_seconds", "tetracmm --help", 1, cli, nothing, "python -c pass",
                 ratio=cli, ratio_of="seconds", target=("<=", 0.3), cpu_seconds=cli_cpu,

@@ -69,3 +69,43 @@ def test_only_the_named_subcommand_is_registered_for_real(argv, named):
     expect = set() if named is None else {n for n, (m, _) in COMMANDS.items() if m == COMMANDS[named][0]}
     assert real == expect
     assert set(sub.choices) == set(COMMANDS)
+
+
+def test_importing_kinematics_and_errors_loads_no_submodule_until_a_name_is_used():
+    mods = _modules_after("import kinematics, errors")
+    assert {m for m in mods if _top({m}) & {"kinematics", "errors"}} == {"kinematics", "kinematics._lazy", "errors"}
+    used = _modules_after("import kinematics\nkinematics.inverse")
+    assert "kinematics.mechanism" in used and "kinematics.workspace" not in used
+
+
+@pytest.mark.parametrize("package", ["kinematics", "errors"])
+def test_every_public_name_is_its_submodules_object(package):
+    import importlib
+
+    pkg = importlib.import_module(package)
+    assert set(pkg.__all__) == set(pkg._lazy_exports)
+    assert set(pkg.__all__) <= set(dir(pkg))
+    for name in pkg.__all__:
+        sub = importlib.import_module(f"{package}.{pkg._lazy_exports[name]}")
+        assert getattr(pkg, name) is (sub if sub.__name__ == f"{package}.{name}" and not hasattr(sub, name)
+                                      else getattr(sub, name)), name
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        getattr(pkg, "no_such_name")
+
+
+def test_a_function_named_as_its_submodule_keeps_the_name_whichever_loads_first():
+    # errors.jacobian is the function, even when the submodule errors/jacobian.py is imported first
+    out = subprocess.run([sys.executable, "-c",
+                          "import errors.jacobian, errors.significance, errors, kinematics\n"
+                          "from errors import jacobian, significance\n"
+                          "print(callable(errors.jacobian), callable(jacobian), callable(significance),"
+                          " type(kinematics.jit).__name__)"],
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "True", "True", "module"]
+
+
+def test_a_name_listed_twice_is_refused():
+    from kinematics._lazy import lazy_package
+
+    with pytest.raises(ValueError, match="listed for both"):
+        lazy_package("kinematics", {"a": ("x",), "b": ("x",)})
