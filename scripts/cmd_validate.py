@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
+import threading
 from pathlib import Path
 
 from .common import (CLI_MODES, Progress, UsageError, add_executor_arguments, dump_json, int_at_least, load,
@@ -81,13 +81,17 @@ def run(args) -> int:
         # with --scheduler the files are written here
         draw = parallel is not None and ex.kind == "processes"
         points = measuring_points(g)[: args.points]
-        # the workspace (and Fig 10) is one long task: first in the queue, it runs beside the checks
-        ws_task = (ex.submit(_workspace_and_figure, g, stage / "fig10_workspace.png", points) if draw else
-                   ex.submit(compute_workspace, g) if parallel else None)
-        # the 30-point experiment and its Figs 12, 13: one task too
         modes = tuple(dict.fromkeys(args.mode))
-        p30_task = (ex.submit(_points30_and_figures, g, points, args.seed, args.mc, stage, modes[0]) if draw
-                    else None)
+        # the workspace, the first mode's 30-point experiment and Figs 10, 12, 13 are one long task
+        # (one process pays matplotlib's import): first in the queue, it runs beside the checks
+        figures_task = (ex.submit(_workspace_points30_and_figures, g, points, args.seed, args.mc, stage, modes[0])
+                        if draw else None)
+        ws_task = (_Part(figures_task, 0) if draw else ex.submit(compute_workspace, g) if parallel else None)
+        p30_task = _Part(figures_task, 1) if draw else None
+        # the recording is written here at the end; its modules load meanwhile, beside the workers
+        warm = threading.Thread(target=_import_recording_modules, daemon=True) if draw else None
+        if warm is not None:
+            warm.start()
         result = run_validation(g, machines=args.machines, seed=args.seed, points=points,
                                 configurations=args.configurations, mc_trials=args.mc, modes=modes,
                                 executor=parallel, progress=progress, points30=p30_task,
@@ -98,9 +102,9 @@ def run(args) -> int:
             g, progress=lambda d, t: progress("workspace (Fig 10)", d, t))
         for bar in bars.values():
             bar.close()
-        figures, files = _outputs(ex if draw else None, result, ws, points, g, stage, outputs.run_id, drawn=draw)
-        for f in files:  # the figures and the recording, made on the workers meanwhile
-            f.result()
+        if warm is not None:
+            warm.join()
+        figures = _outputs(result, ws, points, g, stage, outputs.run_id, drawn=draw)
         run_record = {k: v for k, v in outputs.manifest().items() if k != "files"}
         (stage / "report.md").write_text(render_report(result, figures, run=run_record))
         data = result.to_dict()
@@ -117,34 +121,44 @@ def run(args) -> int:
     return 0 if result.passed else 1
 
 
-def _workspace_and_figure(g, path, points):
-    """The workspace and its Fig 10 (one task)."""
+class _Part:
+    """One item of a pending task's tuple result, as an object with ``result()``."""
+
+    def __init__(self, task, index: int):
+        self.task, self.index = task, index
+
+    def result(self):
+        return self.task.result()[self.index]
+
+
+def _import_recording_modules() -> None:
+    """Load what writing the recording needs (rerun, and pyarrow for its blueprint: ~0.8 s)."""
+    import pyarrow  # noqa: F401
+    import rerun  # noqa: F401
+    import rerun.blueprint  # noqa: F401
+
+
+def _workspace_points30_and_figures(g, points, seed, mc_trials, out, mode="encoder"):
+    """The workspace and its Fig 10, the 30-point experiment and its Figs 12 and 13 (one task):
+    ``(workspace, points30)``."""
     from kinematics import compute_workspace
-
-    from .figures import workspace_figure
-
-    ws = compute_workspace(g)
-    workspace_figure(ws, path, points=points)
-    return ws
-
-
-def _points30_and_figures(g, points, seed, mc_trials, out, mode="encoder"):
-    """The 30-point experiment and its Figs 12 and 13 (one task)."""
     from sim.validation import points30_experiment
 
+    from .figures import workspace_figure
     from .figures_errors import am_vs_mc_figure, volumetric_figure
 
+    ws = compute_workspace(g)
+    workspace_figure(ws, out / "fig10_workspace.png", points=points)
     p30 = points30_experiment(g, points, seed=seed, mc_trials=mc_trials, mode=mode)
     volumetric_figure(p30.budget, out / "fig12_errors.png", measured=p30.error_vs_master,
                       measured_label="micro-CMM vs master CMM (virtual)")
     am_vs_mc_figure(p30.budget, out / "fig13_am_vs_mc.png")
-    return p30
+    return ws, p30
 
 
-def _outputs(ex, result, ws, points, g, out, run_id, drawn=False):
-    """The figures and the recording (its id the run's): tasks on ``ex`` (here if None; the
-    figures already drawn by their tasks when ``drawn``). Returns the figures' {caption: file
-    name} and the pending tasks."""
+def _outputs(result, ws, points, g, out, run_id, drawn=False):
+    """The figures and the recording (its id the run's), written here (the figures only if not
+    ``drawn`` already by their task). Returns the figures' {caption: file name}."""
     from sim.validation import write_validation_rrd
 
     from .figures import workspace_figure
@@ -159,12 +173,6 @@ def _outputs(ex, result, ws, points, g, out, run_id, drawn=False):
             {"measured": p30.error_vs_master, "measured_label": "micro-CMM vs master CMM (virtual)"}),
         "Fig 13: AM versus MC": (am_vs_mc_figure, (p30.budget, out / "fig13_am_vs_mc.png"), {}),
     }
-    if ex is None:
-        figures = {k: fn(*a, **kw).name for k, (fn, a, kw) in jobs.items()}
-        write_validation_rrd(out / "validation.rrd", result, g, recording_id=run_id)
-        return figures, []
-    # the nominal machine is rebuilt where the recording is written (a model does not travel well)
-    light = dataclasses.replace(result, nominal=dataclasses.replace(result.nominal, machine=None))
-    files = [ex.submit(write_validation_rrd, out / "validation.rrd", light, g, recording_id=run_id)]
-    files += [] if drawn else [ex.submit(fn, *a, **kw) for fn, a, kw in jobs.values()]
-    return {k: a[1].name for k, (fn, a, kw) in jobs.items()}, files
+    figures = {k: (a[1] if drawn else fn(*a, **kw)).name for k, (fn, a, kw) in jobs.items()}
+    write_validation_rrd(out / "validation.rrd", result, g, recording_id=run_id)
+    return figures

@@ -234,6 +234,13 @@ def _nominal_task(geometry: Geometry, configurations: int, seed: int) -> Nominal
     return dataclasses.replace(nominal_agreement(geometry, configurations=configurations, seed=seed), machine=None)
 
 
+def _here(geometry, tips, values, sources):
+    """The checks with no task of their own: the thermal terms and the Cramer-Rao bound per column."""
+    state = NominalState.from_tips(geometry, tips)
+    bounds = {t: cramer_rao(state, InputModel.from_table(geometry, t, sources=sources)).sigma for t in values}
+    return thermal_check(geometry, tips), bounds
+
+
 def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed: int = 0, points=None,
                    configurations: int = 200, mc_trials: int = 10_000, values=("actual", "design"),
                    modes=("encoder",), executor=None, progress=None, points30=None,
@@ -308,6 +315,7 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
         pending_el = {t: elastic_errors(t, executor) for t in values} if elastic_on else {}
         en = reduced_en_coverage(geometry, machines=en_machines, seed=seed, nominal_trials=mc_trials,
                                  executor=executor, progress=stage("E_n coverage"), wait=False) if en_machines else None
+        thermal, bounds = _here(geometry, tips, values, sources)  # while the workers run the tasks
         ensembles = sum((checks(t, pending[t]) for t in values), ())
         elastic_ens = sum((elastic_checks(t, pending_el[t]) for t in pending_el), ())
         columns = column_check(geometry, tips, executor=executor, progress=stage("column check"))
@@ -329,11 +337,11 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
         elastic = elastic_check(geometry, configurations=configurations, seed=seed, points=tips)
         en = reduced_en_coverage(geometry, machines=en_machines, seed=seed, nominal_trials=mc_trials,
                                  progress=stage("E_n coverage")) if en_machines else None
+        thermal, bounds = _here(geometry, tips, values, sources)
     if en is not None and not isinstance(en, EnCoverage):  # submitted: its shared U here, then its machines
         en = en.result()
     if progress is not None:
         progress("nominal agreement", 1, 1)
-    thermal = thermal_check(geometry, tips)
     settings = {"machines": machines, "seed": seed, "points": len(tips), "configurations": configurations,
                 "mc_trials": mc_trials, "values": list(values), "mode": modes[0], "modes": list(modes),
                 "mapping": "physics", "column_delta_m": columns.delta,
@@ -343,8 +351,6 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
                 "geometry": geometry.source or geometry.name, "en_machines": en_machines, "sources": sources,
                 "elastic_machines": elastic_machines if elastic_on else 0,
                 "elastic_modes": list(el_modes) if elastic_on else []}
-    state = NominalState.from_tips(geometry, tips)
-    bounds = {t: cramer_rao(state, InputModel.from_table(geometry, t, sources=sources)).sigma for t in values}
     return Validation(settings=settings, nominal=nominal, columns=columns, ensembles=ensembles,
                       points30=p30[0], thermal=thermal, wall_seconds=time.perf_counter() - t0, elastic=elastic,
                       points30_modes=p30, bound_sigma=bounds, en_coverage=en, elastic_ensembles=elastic_ens)
