@@ -78,7 +78,7 @@ def test_importing_kinematics_and_errors_loads_no_submodule_until_a_name_is_used
     assert "kinematics.mechanism" in used and "kinematics.workspace" not in used
 
 
-@pytest.mark.parametrize("package", ["kinematics", "errors"])
+@pytest.mark.parametrize("package", ["kinematics", "errors", "errors.calibration", "errors.metrology"])
 def test_every_public_name_is_its_submodules_object(package):
     import importlib
 

@@ -50,7 +50,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.optimize
 
 from kinematics import Geometry
 
@@ -205,6 +204,8 @@ def fused_calibrate(prior: Geometry, data: CalibrationData, *, reference: bool =
             raise IdentificationError(f"with {sorted(fix)} held, {nf} parameters are free but these equations identify "
                                       f"only {rank} combinations of them; hold at least {ident.fixed} (the "
                                       f"unidentifiable ones fused_identifiability finds) or as many others")
+    import scipy.optimize  # at first use: importing the package stays light (kinematics._lazy)
+
     sol = scipy.optimize.least_squares(fun, x0, jac=jac, method="lm", x_scale="jac",
                                        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200)
     g, b, z = at(sol.x)

@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.linalg
 
 from kinematics import Geometry
 
@@ -77,6 +76,8 @@ def analyse(jac, names, *, rtol: float = 1e-8, max_sigma: float = 1e-3) -> Ident
     rank = int(np.sum(sv > max(rtol * sv[0], 1.0 / max_sigma)))
     null = vt[rank:]
     combos = [{names[j]: float(v[j]) for j in np.argsort(-np.abs(v)) if abs(v[j]) > 0.05} for v in null]
+    import scipy.linalg  # at first use: importing the package stays light (kinematics._lazy)
+
     _, _, piv = scipy.linalg.qr(jac, mode="economic", pivoting=True)
     fixed = tuple(names[j] for j in sorted(piv[rank:]))
     free_idx = sorted(piv[:rank])

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.optimize
 
 from kinematics import Geometry
 
@@ -134,6 +133,8 @@ def calibrate(prior: Geometry, data: CalibrationData, *, fixed=None, bore_offset
         if bore_offsets:
             j = np.concatenate([j, bore_jacobian(g, data.encoders, b)], -1)
         return (j * w[:, None] / scale)[..., free].reshape(6 * n, -1)
+
+    import scipy.optimize  # at first use: importing the package stays light (kinematics._lazy)
 
     sol = scipy.optimize.least_squares(fun, np.zeros(int(free.sum())), jac=jac, method="lm",
                                        xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=200)

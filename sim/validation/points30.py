@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy import linalg
 
 from errors import error_budget, joint_covariance, reading_covariance
 from kinematics import Geometry, forward, inverse, lengths_from_lasers, measure
@@ -44,6 +43,8 @@ def normalised_chi2(diff, covariance, confidence: float = POINTS30_CONFIDENCE):
     Returns ``(chi2, dof, interval)``: the statistic, its degrees of freedom 3n and the central
     ``confidence`` interval of chi^2(3n) (an array of 2).
     """
+    from scipy import linalg  # at first use: importing sim.validation stays light
+
     d = np.asarray(diff, dtype=float).reshape(-1)
     factor = linalg.cho_factor(np.asarray(covariance, dtype=float), lower=True)
     chi2 = float(d @ linalg.cho_solve(factor, d))
