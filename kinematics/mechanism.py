@@ -22,7 +22,7 @@ from .linalg import det3, inv3, solve3
 from .trilateration import COLLINEAR_TOLERANCE, trilaterate, trilateration_jacobians
 
 __all__ = ["Pose", "forward", "inverse", "motor_jacobian", "singular_margin", "limit_violations",
-           "home_pose", "home_leg_directions"]
+           "home_pose", "home_leg_directions", "forward_groups", "inverse_rows"]
 
 _I = np.array([p[0] for p in PAIRS])
 _J = np.array([p[1] for p in PAIRS])
@@ -277,6 +277,88 @@ def _inverse_batch(geometry, xf, z):
             tpose.tip[better], tpose.pivots[better], tpose.lengths[better])
         radius[active] = np.where(better, np.minimum(2.0 * radius[active], _TRUST_MAX),
                                   0.25 * radius[active])
+        active = active[(err[active] > _TIP_TOL) & (radius[active] > 1e-12)]
+    return z, err
+
+
+def forward_groups(geometry: Geometry, motors, groups):
+    """Many :func:`forward` calls in one batch: ``(tip, pivots, lengths, rotation, ok)`` of rows
+    ``motors`` (n, 3) m, each group of rows (``groups`` (n,) labels) one ``forward(strict=False)``
+    call's batch, bit for bit: a group's law-of-cosines Newton runs until all its rows have
+    converged (the batched code's rule; a row alone is the one-point path, the same bits), a
+    finished group's rows are not stepped again. For callers that would make one call per
+    configuration (the probe's trigger search, :mod:`sim.probing`)."""
+    z = _as_points(motors, "motors").reshape(-1, 3)
+    g = np.asarray(groups).reshape(-1)
+    if len(g) != len(z):
+        raise InputError(f"groups must have one label per row, got {len(g)} for {len(z)} rows")
+    pivots = geometry.pivots(z)
+    cos_pair = _pair_cos(geometry)
+    d2 = np.sum((pivots[..., _I, :] - pivots[..., _J, :]) ** 2, axis=-1)  # as _solve_lengths, row-wise
+    iso = np.sqrt(d2 / (2.0 * (1.0 - cos_pair)))
+    l = 0.5 * (iso + iso[..., [2, 0, 1]])
+    rows = np.arange(3)
+    converged = np.zeros(len(z), dtype=bool)
+    active = np.arange(len(z))
+    # solve3's einsum sums a row's three products in the order its operands' layout gives: a
+    # one-row call ((0 + 2) + 1, contiguous right-hand side) and a batch's (the right-hand side
+    # strided, the fancy index's layout: (0 + 1) + 2), written out per row as its group's call sums
+    labels, inv_idx, counts = np.unique(g, return_inverse=True, return_counts=True)
+    batched = (counts > 1)[inv_idx]
+    for _ in range(_MAX_ITER):
+        la, d2a = l[active], d2[active]
+        li, lj = la[..., _I], la[..., _J]
+        r = li * li + lj * lj - 2.0 * cos_pair * li * lj - d2a
+        jac = np.zeros(la.shape[:-1] + (3, 3))
+        jac[..., rows, _I] = 2.0 * (li - cos_pair * lj)
+        jac[..., rows, _J] = 2.0 * (lj - cos_pair * li)
+        prod = inv3(jac) * r[..., None, :]
+        step = np.where(batched[active, None], (prod[..., 0] + prod[..., 1]) + prod[..., 2],
+                        (prod[..., 0] + prod[..., 2]) + prod[..., 1])
+        la = la - step
+        l[active] = la
+        conv = np.max(np.abs(step), axis=-1) <= 1e-15 * np.max(np.abs(la), axis=-1)
+        converged[active] = conv
+        open_groups = g[active][~conv]
+        if open_groups.size == 0:
+            break
+        active = active[np.isin(g[active], open_groups)]
+    ok = converged & np.all(l > 0, axis=-1) & np.all(np.isfinite(l), axis=-1)
+    tip, _, rotation, ok = _assemble(geometry, z, pivots, l, ok)
+    return tip, pivots, l, rotation, ok
+
+
+def inverse_rows(geometry: Geometry, tip, initial):
+    """Many one-point :func:`inverse` calls in one batch: ``(motors, err)`` of tips (n, 3) m from
+    starts ``initial`` (n, 3) m, each row's damped Newton on its own (its forward solves one
+    group each, :func:`forward_groups`), bit for bit ``inverse(geometry, tip[k], initial=initial[k])``
+    where ``err[k] <= 1e-12`` m (elsewhere that call raises or returns NaN)."""
+    xf = _as_points(tip, "tip").reshape(-1, 3)
+    z = _as_points(initial, "initial").reshape(-1, 3).copy()
+    n = len(xf)
+    each = np.arange(n)
+    cur_tip, cur_piv, cur_len, _, ok = forward_groups(geometry, z, each)
+    cur_tip, cur_piv, cur_len = cur_tip.copy(), cur_piv.copy(), cur_len.copy()
+    err = np.linalg.norm(cur_tip - xf, axis=-1)
+    err[~ok] = np.inf
+    radius = np.full(n, _TRUST_START)
+    active = np.flatnonzero(err > _TIP_TOL)
+    for _ in range(_INVERSE_ITER):  # _inverse_batch's loop, the forward row by row
+        if active.size == 0:
+            break
+        here = _PoseView(cur_tip[active], cur_piv[active], cur_len[active])
+        step = -solve3(motor_jacobian(geometry, here), here.tip - xf[active])
+        norm = np.linalg.norm(step, axis=-1)
+        scale = np.minimum(1.0, radius[active] / np.maximum(norm, 1e-300))
+        trial = z[active] + scale[:, None] * step
+        ttip, tpiv, tlen, _, tok = forward_groups(geometry, trial, each[:len(active)])
+        terr = np.linalg.norm(ttip - xf[active], axis=-1)
+        better = tok & (terr < err[active])
+        take = active[better]
+        z[take] = trial[better]
+        err[take] = terr[better]
+        cur_tip[take], cur_piv[take], cur_len[take] = ttip[better], tpiv[better], tlen[better]
+        radius[active] = np.where(better, np.minimum(2.0 * radius[active], _TRUST_MAX), 0.25 * radius[active])
         active = active[(err[active] > _TIP_TOL) & (radius[active] > 1e-12)]
     return z, err
 

@@ -204,12 +204,15 @@ class Engine:
         self.temperature = temperature
 
     # ---- the batch ----------------------------------------------------------------------
-    def held_positions(self, prep: Prepared, side0, last0, approach, extra):
+    def held_positions(self, prep: Prepared, side0, last0, approach, extra, sides=None):
         """Held qpos (n, nheld) and the final (side, last): motors as commanded, each backlash
-        gap at the side its approach gives (``approach`` None: by each motor's last move)."""
+        gap at the side its approach gives (``approach`` None: by each motor's last move;
+        ``sides`` (n, 3): each configuration's side as given, -1 the carriage below its motor)."""
         z = prep.motors
         n = len(z)
-        if approach is None:
+        if sides is not None:
+            side = np.asarray(sides, float).reshape(n, 3)
+        elif approach is None:
             step = np.sign(np.diff(np.concatenate([np.asarray(last0, float)[None], z]), axis=0))
             idx = np.where(step != 0, np.arange(n)[:, None], -1)
             idx = np.maximum.accumulate(idx, axis=0) if n else idx
@@ -228,11 +231,16 @@ class Engine:
         return held, fin, last
 
     def measure(self, prep: Prepared, *, rng=None, random: bool = True, approach=None, side=(-1.0, -1.0, -1.0),
-                last=(0.0, 0.0, 0.0), tol: float = 1e-12, max_iter: int = 25, tip_force=None, time=None):
+                last=(0.0, 0.0, 0.0), tol: float = 1e-12, max_iter: int = 25, tip_force=None, time=None,
+                sides=None, distance=None):
         """Quasi-static measurements of the loaded machine at ``prep``'s configurations.
 
         ``time`` (s, a number or one per configuration; default 0): when each configuration is
-        measured, for the drift of the loaded temperature field.
+        measured, for the drift of the loaded temperature field. ``sides`` (n, 3): each
+        configuration's backlash side as given (:meth:`held_positions`; the probe's batched
+        touches, whose configurations are not visited in their order of motion). ``distance``
+        ``(geom, geoms (n,))``: also ``mujoco.mj_geomDistance`` (distmax 1 m) between ``geom`` and
+        each configuration's ``geoms[k]`` there (arrays key ``distance``; the probe's trigger).
 
         Returns ``(arrays, side, last)``: arrays ``sensordata`` (n, nsensordata), ``pivots``
         (n, 3, 3), ``balls`` (n, nballs, 3), ``residual`` (n,), ``iterations`` (n,) (the elastic
@@ -249,7 +257,7 @@ class Engine:
         pert = self.loaded
         rand = [i for i in pert.injections if i.has_random] if (random and pert is not None) else []
         extra, site_writes, generic = _random_plan(m, rand, rng, n)
-        held, side, last = self.held_positions(prep, side, last, approach, extra)
+        held, side, last = self.held_positions(prep, side, last, approach, extra, sides)
         nh = len(lay.held_q)
         start = prep.guess.copy()
         start[:, :nh] = held
@@ -276,6 +284,9 @@ class Engine:
             m, ids, self.template.geometry, self.temperature, prep.motors, prep.guess[:, lay.frame_q:lay.frame_q + 3],
             times)
         hook = None if self.components is None else ComponentHook(self.components, m, d, lay, ids, prep.motors)
+        if distance is not None:
+            geom_distance, dist_geom, dist_to = mujoco.mj_geomDistance, int(distance[0]), list(map(int, distance[1]))
+            dist = np.empty(n)
         d.qvel[:] = 0.0
         try:
             for k in range(n):
@@ -302,6 +313,8 @@ class Engine:
                     diag[k] = work.last["force_residual"], work.last["step"]
                     copyto(qpos[k], q)
                 sensor_pos(m, d)
+                if distance is not None:
+                    dist[k] = geom_distance(m, d, dist_geom, dist_to[k], 1.0, None)
                 copyto(sens[k], sd)
                 copyto(sxa[k], sxp)
                 copyto(gxa[k], gxp)
@@ -327,6 +340,8 @@ class Engine:
                "iterations": its}
         if elastic:
             out.update(force_residual=diag[:, 0], step=diag[:, 1], qpos=qpos)
+        if distance is not None:
+            out["distance"] = dist
         return out, side, last
 
 

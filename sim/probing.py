@@ -64,6 +64,10 @@ class ProbingError(SimError):
     """A touch failed: the probe missed the artefact, started inside it, or touched an edge."""
 
 
+class _Fallback(Exception):
+    """The batched touches cannot promise the reference's result here (:meth:`Prober.run`)."""
+
+
 class ArtefactOutOfWorkspace(SimError):
     """An artefact's probing path leaves the machine's workspace."""
 
@@ -158,6 +162,7 @@ class Prober:
         m.geom_rbound[self._probe] = self.probe.tip_radius
         self._geoms = {name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name) for name in self.shapes}
         self.evaluations = 0
+        self.batched_runs = 0  # plans run by the batched path (Prober.run)
 
     # ---- the physics ----------------------------------------------------------------------------
     def _state(self, x, z_start, hint, random=False):
@@ -188,33 +193,31 @@ class Prober:
             raise ArtefactOutOfWorkspace(f"artefact {target!r}: the probing path at {np.round(pts[k] * 1e3, 3).tolist()} mm "
                                          f"is outside the workspace ({why})")
 
-    def touch(self, target: str, surface, normal, approach) -> Touch:
-        """Probe ``surface`` (3,) m of shape ``target`` (outward ``normal``) moving along ``approach``."""
+    def _plan_touch(self, target, surface, normal, approach):
+        """A touch's path and pre-travel, as :meth:`touch` takes them (draws the pre-travel)."""
         if target not in self._geoms:
             raise ProbingError(f"no artefact shape named {target!r} in the scene; have {sorted(self._geoms)}")
         p = self.probe
         surface, normal = np.asarray(surface, float), np.asarray(normal, float)
         d = np.asarray(approach, float) / np.linalg.norm(approach)
-        L = p.approach_distance
-        start = surface + p.tip_radius * normal - L * d
+        start = surface + p.tip_radius * normal - p.approach_distance * d
         depth = p.pretravel + (float(draw_errors(self.rng, self.pretravel_sigma, self.pretravel_distribution))
                                if self.pretravel_sigma else 0.0)
         if not 0.0 <= depth < p.tip_radius:
             raise ProbingError(f"drawn pre-travel {depth} m is outside [0, tip radius)")
-        z_start = inverse(self.measuring, start, check_limits=False)
-        hint = z_start
-        evals = 0
+        return surface, normal, d, start, depth
 
-        def f(s):
-            nonlocal hint, evals
-            q, hint = self._state(start + s * d, z_start, hint)
-            evals += 1
-            return self._distance(target) + depth
-
-        fa, a = f(0.0), 0.0
+    def _trigger(self, target, start, d, depth):
+        """The trigger search (module docstring) as a coroutine: yields each path parameter s at
+        which it needs ``f(s)`` (the signed distance there plus ``depth``) and is sent that value;
+        returns ``(s, f(s))`` at the trigger. The same steps whoever evaluates f (:meth:`touch`
+        one configuration at a time, :meth:`run` every touch of a plan in one batch)."""
+        L = self.probe.approach_distance
+        fa, a = (yield 0.0), 0.0
         if fa <= 0:
             raise ProbingError(f"{target!r}: the probing move starts inside the artefact (distance {fa - depth:.3e} m)")
-        b, fb = L, f(L)
+        b = L
+        fb = yield b
         while fb > 0:  # bracket: secant steps outward, at least 10 % further each time
             if b >= 2 * L:
                 raise ProbingError(f"{target!r}: the probe moving along {np.round(d, 6).tolist()} from "
@@ -223,10 +226,10 @@ class Prober:
             step = fb * (b - a) / (fa - fb) if fa > fb else np.inf
             a, fa = b, fb
             b = min(2 * L, a + max(1.1 * step, 1e-3 * L) if np.isfinite(step) else 2 * L)
-            fb = f(b)
+            fb = yield b
         for _ in range(200):  # Illinois: regula falsi that halves the stale end's value
             s = b - fb * (b - a) / (fb - fa)
-            fs = f(s)
+            fs = yield s
             if abs(fs) <= self.tol or abs(b - a) <= 1e-16:
                 break
             if fs * fb < 0:
@@ -236,6 +239,25 @@ class Prober:
             b, fb = s, fs
         if abs(fs) > self.tol:
             raise ProbingError(f"{target!r}: the trigger search stopped {abs(fs):.2e} m from the trigger distance")
+        return s, fs
+
+    def touch(self, target: str, surface, normal, approach) -> Touch:
+        """Probe ``surface`` (3,) m of shape ``target`` (outward ``normal``) moving along ``approach``:
+        one configuration at a time (the reference the batched :meth:`run` is held to)."""
+        p = self.probe
+        surface, normal, d, start, depth = self._plan_touch(target, surface, normal, approach)
+        z_start = inverse(self.measuring, start, check_limits=False)
+        hint = z_start
+        evals = 0
+        search = self._trigger(target, start, d, depth)
+        try:
+            s = next(search)
+            while True:
+                q, hint = self._state(start + s * d, z_start, hint)
+                evals += 1
+                s = search.send(self._distance(target) + depth)
+        except StopIteration as stop:
+            s, fs = stop.value
         distance = fs - depth
         centre_here = self.vm.data.site_xpos[self._tip_site].copy()
         self._check_normal(target, centre_here, normal)
@@ -267,12 +289,211 @@ class Prober:
             raise ProbingError(f"{target!r}: touched where the surface normal is {math.degrees(angle):.1f} deg from the "
                                "planned one (an edge or another face): the probing direction misses the planned surface")
 
-    def run(self, plan, progress=None) -> tuple:
-        """Every touch of ``plan`` (errors.metrology.TouchPlan), in order, after the workspace check."""
+    def run(self, plan, progress=None, *, batched: bool = True) -> tuple:
+        """Every touch of ``plan`` (errors.metrology.TouchPlan), in order, after the workspace check.
+
+        ``batched`` (default): the touches' trigger searches advance together, each step one
+        batched inverse, nominal start and quasi-static solve over the touches still searching,
+        then every latch in one batch (:meth:`_run_batched`); the same draws in the same order
+        and the same touches, to the bit, as :meth:`touch` one after the other (``batched=False``,
+        the reference; tests/test_metrology_twin.py). Where the batch cannot promise that (a
+        failed touch, an unreachable point, a configuration without a nominal start, an order
+        of motion other than predicted), the state is rewound and the reference runs."""
         self.check_reachable(plan)
-        out = []
-        for k in range(len(plan)):
-            out.append(self.touch(plan.targets[k], plan.surface[k], plan.normal[k], plan.approach[k]))
-            if progress is not None:
+        out = None
+        if batched and self._batchable():
+            saved = self._snapshot()
+            try:
+                out = self._run_batched(plan)
+            except Exception:  # noqa: BLE001 -- the reference decides (and raises its own error)
+                self._restore(saved)
+                out = None
+        if out is None:
+            out = []
+            for k in range(len(plan)):
+                out.append(self.touch(plan.targets[k], plan.surface[k], plan.normal[k], plan.approach[k]))
+                if progress is not None:
+                    progress(k + 1, len(plan))
+            return tuple(out)
+        self.batched_runs += 1
+        if progress is not None:
+            for k in range(len(plan)):
                 progress(k + 1, len(plan))
+        return out
+
+    # ---- the batched touches ------------------------------------------------------------------
+    def _batchable(self) -> bool:
+        e, lay = self.vm.engine, self.vm.template.layout
+        if e.components is not None or e.temperature is not None or lay.elastic is not None:
+            return False
+        covered = set(lay.held_q.tolist()) | set(range(lay.frame_q, lay.frame_q + 7)) | set(lay.slide_q.tolist())
+        return covered == set(range(lay.nq))  # a nominal start sets every coordinate (Template.prepare)
+
+    def _snapshot(self):
+        vm = self.vm
+        return (self.rng.bit_generator.state, vm.rng.bit_generator.state, vm._side.copy(), vm._last.copy(),
+                self.evaluations)
+
+    def _restore(self, saved):
+        vm = self.vm
+        self.rng.bit_generator.state, vm.rng.bit_generator.state = saved[0], saved[1]
+        vm._side, vm._last, self.evaluations = saved[2].copy(), saved[3].copy(), saved[4]
+
+    def _sides(self, z_start, z, last, side):
+        """The backlash sides :meth:`sim.engine.Engine.held_positions` gives the configurations
+        ``[z_start, z]`` of one evaluation (``z`` alone without backlash) after ``last`` at ``side``:
+        ``(side at z_start, side at z)`` (n, 3) each, rows independent."""
+        def after(prev, cur, s0):
+            step = np.sign(cur - prev)
+            return np.where(step != 0, -step, s0)
+
+        if not self.vm.has_backlash:
+            at = after(last, z, side)
+            return at, at
+        s0 = after(last, z_start, side)
+        return s0, after(z_start, z, s0)
+
+    def _physics(self, z, z_start, sides, targets, random=False, both=False):
+        """One batch of evaluations: configurations ``z`` (n, 3), each the last of a ``_state`` call
+        whose first is ``z_start`` (with backlash), at ``sides``; ``both``: also solve (and return)
+        the ``z_start`` rows, interleaved, as that call does. Returns the engine's arrays."""
+        vm, n = self.vm, len(z)
+        if vm.has_backlash:
+            motors = np.stack([z_start, z], axis=1).reshape(-1, 3)
+            groups = np.repeat(np.arange(n), 2)
+        else:
+            motors, groups = z, np.arange(n)
+        prep = vm.template.prepare_groups(motors, groups)
+        if not np.all(prep.ok):
+            raise _Fallback("a configuration without a nominal start")
+        if vm.has_backlash and not both:
+            keep = np.arange(1, 2 * n, 2)
+            prep = dataclasses.replace(prep, motors=prep.motors[keep], guess=prep.guess[keep], ok=prep.ok[keep],
+                                       njinv=prep.njinv[keep])
+        if vm.has_backlash and both:
+            sides = np.stack([sides[0], sides[1]], axis=1).reshape(-1, 3)
+            geoms = np.repeat([self._geoms[t] for t in targets], 2)
+        else:
+            sides = sides[1]
+            geoms = np.array([self._geoms[t] for t in targets])
+        raw, _, _ = vm.engine.measure(prep, rng=vm.rng, random=random, sides=sides,
+                                      distance=None if random else (self._probe, geoms))
+        return raw, prep.motors
+
+    def _run_batched(self, plan):
+        from kinematics.mechanism import inverse_rows
+
+        p, vm, lay = self.probe, self.vm, self.vm.template.layout
+        n = len(plan)
+        if n == 0:
+            return ()
+        planned, noise = [], []
+        for k in range(n):  # the prober's draws in the reference's order: pre-travel, then the latch's noise
+            planned.append(self._plan_touch(plan.targets[k], plan.surface[k], plan.normal[k], plan.approach[k]))
+            noise.append(self.rng.standard_normal(3))
+        targets = list(plan.targets)
+        start = np.array([t[3] for t in planned])
+        d = np.array([t[2] for t in planned])
+        depth = [t[4] for t in planned]
+
+        def inv(x, hint):
+            z, err = inverse_rows(self.measuring, x, hint)
+            if not np.all(err <= 1e-12):
+                raise _Fallback("unreachable")
+            return z
+
+        z_start = inv(start, np.zeros((n, 3)))
+        searches = [self._trigger(targets[k], start[k], d[k], depth[k]) for k in range(n)]
+        want = {k: next(searches[k]) for k in range(n)}
+        hint = z_start.copy()
+        history = [[] for _ in range(n)]  # per touch: each evaluation's z
+        result, tips = {}, {}
+        # the side history: touch 0 continues the machine's; touch k > 0 follows touch k-1's latch,
+        # predicted here by its first contact evaluation (s = L), checked after the latches
+        last = np.repeat(vm._last[None], n, 0)
+        side = np.repeat(vm._side[None], n, 0)
+        first = True
+        while want:
+            ks = sorted(want)
+            idx = np.array(ks)
+            x = np.array([start[k] + want[k] * d[k] for k in ks])
+            z = inv(x, hint[idx])
+            if first:  # s = 0 and s = L of every touch in one physics batch
+                ss = [want[k] for k in ks]
+                if any(v != 0.0 for v in ss):
+                    raise _Fallback("the search does not start at s = 0")
+                zl = inv(np.array([start[k] + p.approach_distance * d[k] for k in ks]), z)
+                last[1:] = zl[:-1]
+                s0 = self._sides(z_start, z, last, side)
+                s1 = self._sides(z_start, zl, z, s0[1])
+                zz = np.stack([z, zl], axis=1).reshape(-1, 3)
+                zs = np.repeat(z_start, 2, axis=0)
+                sd = (np.stack([s0[0], s1[0]], axis=1).reshape(-1, 3), np.stack([s0[1], s1[1]], axis=1).reshape(-1, 3))
+                raw, _ = self._physics(zz, zs, sd, [targets[k] for k in ks for _ in range(2)])
+                dist = raw["distance"].reshape(n, 2)
+                tip = raw["sensordata"][:, lay.tip_sensor:lay.tip_sensor + 3].reshape(n, 2, 3)
+                last, side = zl.copy(), s1[1].copy()
+                hint = zl.copy()
+                nxt = {}
+                for j, k in enumerate(ks):
+                    history[k] += [z[j], zl[j]]
+                    s_next = searches[k].send(float(dist[j, 0]) + depth[k])
+                    if s_next != p.approach_distance:
+                        raise _Fallback("the search's second step is not s = L")
+                    tips[k] = tip[j, 1]
+                    try:
+                        nxt[k] = searches[k].send(float(dist[j, 1]) + depth[k])
+                    except StopIteration as stop:
+                        result[k] = stop.value
+                want, first = nxt, False
+                continue
+            sides = self._sides(z_start[idx], z, last[idx], side[idx])
+            raw, _ = self._physics(z, z_start[idx], sides, [targets[k] for k in ks])
+            tip = raw["sensordata"][:, lay.tip_sensor:lay.tip_sensor + 3]
+            last[idx], side[idx], hint[idx] = z, sides[1], z
+            nxt = {}
+            for j, k in enumerate(ks):
+                history[k].append(z[j])
+                tips[k] = tip[j]
+                try:
+                    nxt[k] = searches[k].send(float(raw["distance"][j]) + depth[k])
+                except StopIteration as stop:
+                    result[k] = stop.value
+            want = nxt
+        for k in range(n):
+            self._check_normal(targets[k], tips[k].copy(), planned[k][1])
+        # the latches, in one batch (the twin's random parts drawn for them in order)
+        s_hit = np.array([result[k][0] for k in range(n)])
+        x = start + (s_hit + p.overtravel)[:, None] * d
+        zl = inv(x, hint)
+        sides = self._sides(z_start, zl, last, side)
+        raw, motors = self._physics(zl, z_start, sides, targets, random=True, both=True)
+        # the side history, exactly: replay every evaluation in the reference's order
+        lst, sd = vm._last.copy(), vm._side.copy()
+        for k in range(n):
+            for zk in history[k] + [zl[k]]:
+                s0, s1 = self._sides(z_start[k][None], zk[None], lst[None], sd[None])
+                lst, sd = zk.copy(), s1[0].copy()
+            if vm.has_backlash and k + 1 < n:  # touch k+1 started after this latch, not its s = L
+                sign = np.sign(z_start[k + 1] - zl[k])
+                if np.any(sign == 0) or not np.array_equal(sign, np.sign(z_start[k + 1] - history[k][1])):
+                    raise _Fallback("the order of motion differs from its prediction")
+        from .machine import quasi_static
+
+        q = quasi_static(lay, motors, raw)
+        row = np.arange(1, 2 * n, 2) if vm.has_backlash else np.arange(n)
+        vm._last, vm._side = lst, sd
+        evals = [len(history[k]) + 1 for k in range(n)]
+        self.evaluations += sum(evals)
+        out = []
+        for k in range(n):
+            surface, normal, dk, st, dep = planned[k]
+            s_k, fs = result[k]
+            r = row[k]
+            enc = q.encoders[r] + self.encoder_sigma * noise[k]
+            las = q.lasers[r]
+            out.append(Touch(target=targets[k], surface=surface, normal=normal, approach=dk, start=st, pretravel=dep,
+                             s=float(s_k), distance=float(fs - dep), evaluations=evals[k], motors=zl[k].copy(),
+                             encoders=enc, lasers=las, centre_true=q.tip_true[r].copy(),
+                             centre=np.asarray(self.estimate(enc, las), float)))
         return tuple(out)

@@ -179,30 +179,48 @@ class Template:
 
     def prepare(self, motors: np.ndarray) -> Prepared:
         """The shared start of every machine at ``motors`` (n, 3) m (cached per template)."""
-        import mujoco
-
         z = np.ascontiguousarray(motors, dtype=float)
         key = z.tobytes()
         hit = self._prepared.get(key)
         if hit is not None:
             self._prepared.move_to_end(key)
             return hit
+        pose = forward(self.geometry, z, strict=False, check_limits=False)
+        out = self._prepare(z, pose.tip, pose.rotation, pose.lengths, np.asarray(pose.ok, bool))
+        self._prepared[key] = out
+        if len(self._prepared) > 8:
+            self._prepared.popitem(last=False)
+        return out
+
+    def prepare_groups(self, motors: np.ndarray, groups) -> Prepared:
+        """:meth:`prepare` of several batches at once, bit for bit: row k of the result is row k
+        of ``prepare(motors[groups == groups[k]])`` (each group's nominal forward as its own call,
+        :func:`kinematics.mechanism.forward_groups`); not cached. For a rigid frame only."""
+        from kinematics.mechanism import forward_groups
+
+        if self.layout.elastic is not None:
+            raise SimError("prepare_groups is for the rigid frame")
+        z = np.ascontiguousarray(motors, dtype=float)
+        tip, _, lengths, rotation, ok = forward_groups(self.geometry, z, groups)
+        return self._prepare(z, tip, rotation, lengths, ok)
+
+    def _prepare(self, z, tip, rotation, lengths, ok) -> Prepared:
+        import mujoco
+
         m, lay = self.model, self.layout
         if self._data is None:
             self._data = mujoco.MjData(m)
             mujoco.mj_resetDataKeyframe(m, self._data, m.key("home").id)
         d = self._data
         n = len(z)
-        pose = forward(self.geometry, z, strict=False, check_limits=False)
         guess = np.tile(d.qpos, (n, 1))
         guess[:, lay.held_q] = 0.0
         guess[:, lay.motor_q] = z * lay.scale
         f = lay.frame_q
-        ok = np.asarray(pose.ok, bool)
         idx = np.flatnonzero(ok)
-        guess[idx, f:f + 3] = pose.tip[idx]
-        guess[idx, f + 3:f + 7] = _quaternions(pose.rotation[idx])
-        guess[np.ix_(idx, lay.slide_q)] = (pose.lengths - lay.l_home)[idx]
+        guess[idx, f:f + 3] = tip[idx]
+        guess[idx, f + 3:f + 7] = _quaternions(rotation[idx])
+        guess[np.ix_(idx, lay.slide_q)] = (lengths - lay.l_home)[idx]
         nf = lay.nv - lay.free.start
         jac = np.empty((n, 9, nf))
         kin, com, make = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_makeConstraint
@@ -224,11 +242,7 @@ class Template:
                 with np.errstate(all="ignore"):
                     jinv[good] = -_batched_inverse(jac[good])
             jinv[~np.all(np.isfinite(jinv), axis=(1, 2))] = 0.0
-        out = Prepared(motors=z.copy(), guess=guess, ok=ok, njinv=jinv)
-        self._prepared[key] = out
-        if len(self._prepared) > 8:
-            self._prepared.popitem(last=False)
-        return out
+        return Prepared(motors=z.copy(), guess=guess, ok=ok, njinv=jinv)
 
 
 def _quaternions(rotation) -> np.ndarray:
