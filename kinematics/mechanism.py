@@ -281,7 +281,7 @@ def _inverse_batch(geometry, xf, z):
     return z, err
 
 
-def forward_groups(geometry: Geometry, motors, groups):
+def forward_groups(geometry: Geometry, motors, groups=None):
     """Many :func:`forward` calls in one batch: ``(tip, pivots, lengths, rotation, ok)`` of rows
     ``motors`` (n, 3) m, each group of rows (``groups`` (n,) labels) one ``forward(strict=False)``
     call's batch, bit for bit: a group's law-of-cosines Newton runs until all its rows have
@@ -289,9 +289,13 @@ def forward_groups(geometry: Geometry, motors, groups):
     finished group's rows are not stepped again. For callers that would make one call per
     configuration (the probe's trigger search, :mod:`sim.probing`)."""
     z = _as_points(motors, "motors").reshape(-1, 3)
-    g = np.asarray(groups).reshape(-1)
-    if len(g) != len(z):
-        raise InputError(f"groups must have one label per row, got {len(g)} for {len(z)} rows")
+    if groups is not None:  # None: every row alone
+        labels, g, counts = np.unique(np.asarray(groups).reshape(-1), return_inverse=True, return_counts=True)
+        if len(g) != len(z):
+            raise InputError(f"groups must have one label per row, got {len(g)} for {len(z)} rows")
+        batched = (counts > 1)[g]
+        if not batched.any():
+            groups = None
     pivots = geometry.pivots(z)
     cos_pair = _pair_cos(geometry)
     d2 = np.sum((pivots[..., _I, :] - pivots[..., _J, :]) ** 2, axis=-1)  # as _solve_lengths, row-wise
@@ -303,8 +307,6 @@ def forward_groups(geometry: Geometry, motors, groups):
     # solve3's einsum sums a row's three products in the order its operands' layout gives: a
     # one-row call ((0 + 2) + 1, contiguous right-hand side) and a batch's (the right-hand side
     # strided, the fancy index's layout: (0 + 1) + 2), written out per row as its group's call sums
-    labels, inv_idx, counts = np.unique(g, return_inverse=True, return_counts=True)
-    batched = (counts > 1)[inv_idx]
     for _ in range(_MAX_ITER):
         la, d2a = l[active], d2[active]
         li, lj = la[..., _I], la[..., _J]
@@ -313,16 +315,23 @@ def forward_groups(geometry: Geometry, motors, groups):
         jac[..., rows, _I] = 2.0 * (li - cos_pair * lj)
         jac[..., rows, _J] = 2.0 * (lj - cos_pair * li)
         prod = inv3(jac) * r[..., None, :]
-        step = np.where(batched[active, None], (prod[..., 0] + prod[..., 1]) + prod[..., 2],
-                        (prod[..., 0] + prod[..., 2]) + prod[..., 1])
+        if groups is None:
+            step = (prod[..., 0] + prod[..., 2]) + prod[..., 1]
+        else:
+            step = np.where(batched[active, None], (prod[..., 0] + prod[..., 1]) + prod[..., 2],
+                            (prod[..., 0] + prod[..., 2]) + prod[..., 1])
         la = la - step
         l[active] = la
         conv = np.max(np.abs(step), axis=-1) <= 1e-15 * np.max(np.abs(la), axis=-1)
         converged[active] = conv
-        open_groups = g[active][~conv]
-        if open_groups.size == 0:
+        if conv.all():
             break
-        active = active[np.isin(g[active], open_groups)]
+        if groups is None:
+            active = active[~conv]
+        else:
+            still = np.zeros(len(labels), dtype=bool)
+            still[g[active][~conv]] = True
+            active = active[still[g[active]]]
     ok = converged & np.all(l > 0, axis=-1) & np.all(np.isfinite(l), axis=-1)
     tip, _, rotation, ok = _assemble(geometry, z, pivots, l, ok)
     return tip, pivots, l, rotation, ok
@@ -336,8 +345,7 @@ def inverse_rows(geometry: Geometry, tip, initial):
     xf = _as_points(tip, "tip").reshape(-1, 3)
     z = _as_points(initial, "initial").reshape(-1, 3).copy()
     n = len(xf)
-    each = np.arange(n)
-    cur_tip, cur_piv, cur_len, _, ok = forward_groups(geometry, z, each)
+    cur_tip, cur_piv, cur_len, _, ok = forward_groups(geometry, z)
     cur_tip, cur_piv, cur_len = cur_tip.copy(), cur_piv.copy(), cur_len.copy()
     err = np.linalg.norm(cur_tip - xf, axis=-1)
     err[~ok] = np.inf
@@ -351,7 +359,7 @@ def inverse_rows(geometry: Geometry, tip, initial):
         norm = np.linalg.norm(step, axis=-1)
         scale = np.minimum(1.0, radius[active] / np.maximum(norm, 1e-300))
         trial = z[active] + scale[:, None] * step
-        ttip, tpiv, tlen, _, tok = forward_groups(geometry, trial, each[:len(active)])
+        ttip, tpiv, tlen, _, tok = forward_groups(geometry, trial)
         terr = np.linalg.norm(ttip - xf[active], axis=-1)
         better = tok & (terr < err[active])
         take = active[better]

@@ -27,9 +27,16 @@ def binomial_interval(n: int, p: float = 0.95, level: float = 0.99) -> tuple:
     if not (isinstance(n, (int, np.integer)) and n >= 1):
         raise InputError(f"need at least one machine, got {n!r}")
     a = (1.0 - level) / 2.0
-    from scipy import stats  # here: scipy.stats takes longer to import than a command's bad input to report
+    return float(_binom_quantile(a, n, p) / n), float(_binom_quantile(1.0 - a, n, p) / n)
 
-    return float(stats.binom.ppf(a, n, p) / n), float(stats.binom.ppf(1.0 - a, n, p) / n)
+
+def _binom_quantile(q: float, n: int, p: float) -> int:
+    """The smallest k with P(X <= k) >= q for X ~ Binomial(n, p) (``scipy.stats.binom.ppf``'s
+    definition, tested against it; ``scipy.special.bdtr``, without importing scipy.stats)."""
+    from scipy import special
+
+    cdf = special.bdtr(np.arange(n + 1), n, p)
+    return int(np.argmax(cdf >= q)) if cdf[-1] >= q else n
 
 
 def u_ratio_interval(ratio: float, n: int, level: float = 0.99) -> tuple:
@@ -37,10 +44,11 @@ def u_ratio_interval(ratio: float, n: int, level: float = 0.99) -> tuple:
     ``n`` normal errors (module docstring): (lo, hi)."""
     if not (isinstance(n, (int, np.integer)) and n >= 1):
         raise InputError(f"need at least one machine, got {n!r}")
-    from scipy import stats
+    from scipy import special
 
     a = (1.0 - level) / 2.0
-    return (float(ratio * np.sqrt(n / stats.chi2.ppf(1.0 - a, n))), float(ratio * np.sqrt(n / stats.chi2.ppf(a, n))))
+    chi2 = lambda q: 2.0 * special.gammaincinv(n / 2.0, q)  # noqa: E731 -- scipy.stats.chi2.ppf(q, n), by its definition
+    return (float(ratio * np.sqrt(n / chi2(1.0 - a))), float(ratio * np.sqrt(n / chi2(a))))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
