@@ -22,7 +22,7 @@ from .linalg import det3, inv3, solve3
 from .trilateration import COLLINEAR_TOLERANCE, trilaterate, trilateration_jacobians
 
 __all__ = ["Pose", "forward", "inverse", "motor_jacobian", "singular_margin", "limit_violations",
-           "home_pose", "home_leg_directions", "forward_groups", "inverse_rows"]
+           "home_pose", "home_leg_directions", "forward_groups", "inverse_each"]
 
 _I = np.array([p[0] for p in PAIRS])
 _J = np.array([p[1] for p in PAIRS])
@@ -337,16 +337,21 @@ def forward_groups(geometry: Geometry, motors, groups=None):
     return tip, pivots, l, rotation, ok
 
 
-def inverse_rows(geometry: Geometry, tip, initial):
-    """Many one-point :func:`inverse` calls in one batch: ``(motors, err)`` of tips (n, 3) m from
-    starts ``initial`` (n, 3) m, each row's damped Newton on its own (its forward solves one
+def inverse_each(geometry: Geometry, tip, initial, start=None):
+    """Many one-point :func:`inverse` calls in one batch: ``(motors, err, pose)`` of tips (n, 3) m
+    from starts ``initial`` (n, 3) m, each row's damped Newton on its own (its forward solves one
     group each, :func:`forward_groups`), bit for bit ``inverse(geometry, tip[k], initial=initial[k])``
-    where ``err[k] <= 1e-12`` m (elsewhere that call raises or returns NaN)."""
+    where ``err[k] <= 1e-12`` m (elsewhere that call raises or returns NaN). ``pose``
+    ``(tip, pivots, lengths, ok)`` is the forward at the returned motors, which a next call
+    started there takes as ``start`` (the forward at ``initial``, not recomputed)."""
     xf = _as_points(tip, "tip").reshape(-1, 3)
     z = _as_points(initial, "initial").reshape(-1, 3).copy()
     n = len(xf)
-    cur_tip, cur_piv, cur_len, _, ok = forward_groups(geometry, z)
-    cur_tip, cur_piv, cur_len = cur_tip.copy(), cur_piv.copy(), cur_len.copy()
+    if start is None:
+        cur_tip, cur_piv, cur_len, _, ok = forward_groups(geometry, z)
+    else:
+        cur_tip, cur_piv, cur_len, ok = start
+    cur_tip, cur_piv, cur_len, ok = cur_tip.copy(), cur_piv.copy(), cur_len.copy(), ok.copy()
     err = np.linalg.norm(cur_tip - xf, axis=-1)
     err[~ok] = np.inf
     radius = np.full(n, _TRUST_START)
@@ -366,9 +371,10 @@ def inverse_rows(geometry: Geometry, tip, initial):
         z[take] = trial[better]
         err[take] = terr[better]
         cur_tip[take], cur_piv[take], cur_len[take] = ttip[better], tpiv[better], tlen[better]
+        ok[take] = True
         radius[active] = np.where(better, np.minimum(2.0 * radius[active], _TRUST_MAX), 0.25 * radius[active])
         active = active[(err[active] > _TIP_TOL) & (radius[active] > 1e-12)]
-    return z, err
+    return z, err, (cur_tip, cur_piv, cur_len, ok)
 
 
 def inverse(geometry: Geometry, tip, *, initial=None, strict: bool = True, check_limits: bool = True):

@@ -381,7 +381,7 @@ class Prober:
         return raw, prep.motors
 
     def _run_batched(self, plan):
-        from kinematics.mechanism import inverse_rows
+        from kinematics.mechanism import inverse_each
 
         p, vm, lay = self.probe, self.vm, self.vm.template.layout
         n = len(plan)
@@ -396,16 +396,21 @@ class Prober:
         d = np.array([t[2] for t in planned])
         depth = [t[4] for t in planned]
 
-        def inv(x, hint):
-            z, err = inverse_rows(self.measuring, x, hint)
+        def inv(x, hint, at=None):
+            """inverse_each from ``hint`` (whose forward ``at`` gives, rows of the last call's
+            pose); returns z and keeps its pose in ``pose``."""
+            z, err, pose[0] = inverse_each(self.measuring, x, hint, at)
             if not np.all(err <= 1e-12):
                 raise _Fallback("unreachable")
             return z
 
+        pose = [None]
         z_start = inv(start, np.zeros((n, 3)))
+        start_pose = pose[0]
         searches = [self._trigger(targets[k], start[k], d[k], depth[k]) for k in range(n)]
         want = {k: next(searches[k]) for k in range(n)}
         hint = z_start.copy()
+        hint_pose = tuple(a.copy() for a in start_pose)  # the forward at each touch's hint
         history = [[] for _ in range(n)]  # per touch: each evaluation's z
         result, tips = {}, {}
         # the side history: touch 0 continues the machine's; touch k > 0 follows touch k-1's latch,
@@ -417,12 +422,12 @@ class Prober:
             ks = sorted(want)
             idx = np.array(ks)
             x = np.array([start[k] + want[k] * d[k] for k in ks])
-            z = inv(x, hint[idx])
+            z = inv(x, hint[idx], tuple(a[idx] for a in hint_pose))
             if first:  # s = 0 and s = L of every touch in one physics batch
                 ss = [want[k] for k in ks]
                 if any(v != 0.0 for v in ss):
                     raise _Fallback("the search does not start at s = 0")
-                zl = inv(np.array([start[k] + p.approach_distance * d[k] for k in ks]), z)
+                zl = inv(np.array([start[k] + p.approach_distance * d[k] for k in ks]), z, pose[0])
                 last[1:] = zl[:-1]
                 s0 = self._sides(z_start, z, last, side)
                 s1 = self._sides(z_start, zl, z, s0[1])
@@ -434,6 +439,7 @@ class Prober:
                 tip = raw["sensordata"][:, lay.tip_sensor:lay.tip_sensor + 3].reshape(n, 2, 3)
                 last, side = zl.copy(), s1[1].copy()
                 hint = zl.copy()
+                hint_pose = tuple(a.copy() for a in pose[0])
                 nxt = {}
                 for j, k in enumerate(ks):
                     history[k] += [z[j], zl[j]]
@@ -451,6 +457,8 @@ class Prober:
             raw, _ = self._physics(z, z_start[idx], sides, [targets[k] for k in ks])
             tip = raw["sensordata"][:, lay.tip_sensor:lay.tip_sensor + 3]
             last[idx], side[idx], hint[idx] = z, sides[1], z
+            for a, b in zip(hint_pose, pose[0]):
+                a[idx] = b
             nxt = {}
             for j, k in enumerate(ks):
                 history[k].append(z[j])
@@ -465,7 +473,7 @@ class Prober:
         # the latches, in one batch (the twin's random parts drawn for them in order)
         s_hit = np.array([result[k][0] for k in range(n)])
         x = start + (s_hit + p.overtravel)[:, None] * d
-        zl = inv(x, hint)
+        zl = inv(x, hint, hint_pose)
         sides = self._sides(z_start, zl, last, side)
         raw, motors = self._physics(zl, z_start, sides, targets, random=True, both=True)
         # the side history, exactly: replay every evaluation in the reference's order
