@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import weakref
 
 import numpy as np
 
@@ -62,6 +63,23 @@ MAX_NORMAL_ANGLE = 0.05  # rad
 
 class ProbingError(SimError):
     """A touch failed: the probe missed the artefact, started inside it, or touched an edge."""
+
+
+_REACHABLE: "weakref.WeakKeyDictionary[Geometry, dict]" = weakref.WeakKeyDictionary()
+
+
+def _reachable(geometry, pts):
+    """``kinematics.reachable``'s ``(ok, rejected)`` at ``pts`` (cached per geometry and points:
+    every machine of an ensemble checks the same plans with the same measuring geometry)."""
+    cache = _REACHABLE.setdefault(geometry, {})
+    key = np.ascontiguousarray(pts, dtype=float).tobytes()
+    hit = cache.get(key)
+    if hit is None:
+        ok, _, rejected = reachable(geometry, pts)
+        hit = cache[key] = (ok, rejected)
+        if len(cache) > 64:
+            cache.pop(next(iter(cache)))
+    return hit
 
 
 class _Fallback(Exception):
@@ -185,7 +203,7 @@ class Prober:
         c = plan.contact_centres(self.probe)
         L = self.probe.approach_distance
         pts = np.concatenate([c - L * plan.approach, c, c + L * plan.approach])
-        ok, _, rejected = reachable(self.measuring, pts)
+        ok, rejected = _reachable(self.measuring, pts)
         if not np.all(ok):
             k = int(np.argmin(ok))
             why = ", ".join(name for name, r in rejected.items() if r[k]) or "unreachable"
