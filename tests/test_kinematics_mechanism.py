@@ -145,3 +145,38 @@ def test_forward_of_a_few_points_is_the_batched_one_to_the_bit(geometry, rng):
             fast, ref = forward(geometry, part, strict=False), batched(part)
             for f, v in ref.items():
                 assert np.array_equal(getattr(fast, f), v, equal_nan=True), f
+
+
+def test_forward_groups_and_inverse_each_are_the_one_call_paths_to_the_bit(geometry, rng):
+    """forward_groups: each group of rows bit for bit one forward() call of those rows (rows alone:
+    the one-point path; pairs: a two-row batch, whose law-of-cosines Newton runs until both have
+    converged and whose solve sums in the batch's order, different from a single row's now and
+    then; a far row without a solution). inverse_each: each row bit for bit a one-point inverse()
+    from its start, also when started from the pose it returned."""
+    from kinematics.mechanism import forward_groups, inverse_each
+
+    n = 400
+    za = random_motors(geometry, rng, n)
+    zb = za + rng.normal(0, 1e-3, (n, 3)) * rng.choice([1.0, 1e-4, 0.0], size=(n, 1))  # near, very near, equal
+    pairs = np.stack([za, zb], axis=1).reshape(-1, 3)
+    pairs[-1] = [0.2, 0.0, 0.0]  # no solution
+    got = forward_groups(geometry, pairs, np.repeat(np.arange(n), 2))
+    alone = forward_groups(geometry, za)
+    for k in range(n):
+        ref = forward(geometry, pairs[2 * k:2 * k + 2], strict=False, check_limits=False)
+        one = forward(geometry, za[k], strict=False, check_limits=False)
+        for f, a, b in zip(("tip", "pivots", "lengths", "rotation", "ok"), got, alone):
+            assert np.array_equal(a[2 * k:2 * k + 2], getattr(ref, f), equal_nan=True), (k, f)
+            assert np.array_equal(b[k], getattr(one, f), equal_nan=True), (k, f)
+    tips = forward(geometry, za[:60]).tip
+    starts = za[:60] + rng.normal(0, 1e-3, (60, 3))
+    z, err, pose = inverse_each(geometry, tips, starts)
+    z2, err2, _ = inverse_each(geometry, tips + 1e-5, z, pose)  # the next step, from the pose returned
+    for k in range(60):
+        assert np.array_equal(z[k], inverse(geometry, tips[k], initial=starts[k], check_limits=False))
+        assert np.array_equal(z2[k], inverse(geometry, tips[k] + 1e-5, initial=z[k], check_limits=False))
+    assert np.all(err <= 1e-12) and np.all(err2 <= 1e-12)
+    far = np.array([[3.0, 0.0, -0.3]])  # no configuration: as the one-point call says
+    fz, far_err, _ = inverse_each(geometry, far, np.zeros((1, 3)))
+    one_z, one_ok = inverse(geometry, far[0], strict=False)
+    assert not one_ok and not far_err[0] <= 1e-12

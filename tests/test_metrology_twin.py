@@ -256,3 +256,60 @@ def test_the_calibration_record_rebuilds_the_machine(tmp_path):
     out.write_text(G.to_toml())  # the record no longer belongs to the machine file
     with pytest.raises(ValueError, match="stale"):
         read_record(out)
+
+
+_TOUCH_FIELDS = ("target", "surface", "normal", "approach", "start", "pretravel", "s", "distance", "evaluations",
+                 "motors", "encoders", "lasers", "centre_true", "centre")
+
+
+def _same_touches(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        for f in _TOUCH_FIELDS:
+            assert np.array_equal(getattr(x, f), getattr(y, f)), f
+
+
+@pytest.mark.parametrize("sources", [None, ("ed", "es", "eb")], ids=["table1-with-backlash", "no-backlash"])
+def test_the_batched_touches_are_the_sequential_ones_to_the_bit(sources):
+    """Prober.run searches the touches of a plan together (one batched inverse, nominal start and
+    solve per step) and latches them in one batch; every recorded touch, the draws after it and
+    the backlash history are the sequential reference's (Prober.touch one after another) to the
+    bit: a sphere, a distance and a plane on a Table 1 twin with backlash and noise (pre-travel
+    variation, laser noise, em repeatability), and on one without backlash."""
+    tasks = validation_tasks(G)
+    small = (sphere_task(C + [0.02, -0.015, -0.02], G.artefacts.sphere_diameter, 7, name="s7"),) + tasks[1:]
+    shapes = [s for task in small for s in task.shapes]
+    t = G.error_table("actual")
+    kw = dict(perturbation=Perturbation.draw(G, "actual", seed=3, **({} if sources is None else {"sources": sources})),
+              pretravel_sigma=t.standard_uncertainty(t.ep), seed=11)
+    fast, ref = Prober(G, shapes, **kw), Prober(G, shapes, **kw)
+    assert fast.vm.has_backlash == (sources is None)
+    for task in small:
+        _same_touches(fast.run(task.plan), ref.run(task.plan, batched=False))
+        assert np.array_equal(fast.vm._side, ref.vm._side) and np.array_equal(fast.vm._last, ref.vm._last)
+        assert fast.evaluations == ref.evaluations
+    assert fast.batched_runs == len(small) and ref.batched_runs == 0
+    assert np.array_equal(fast.rng.standard_normal(4), ref.rng.standard_normal(4))
+    assert np.array_equal(fast.vm.rng.standard_normal(4), ref.vm.rng.standard_normal(4))
+
+
+def test_a_failing_touch_in_a_batch_raises_the_sequential_error():
+    """A plan whose third touch misses the artefact: the batch rewinds and the reference raises its
+    own error; a plan after it runs batched again, as it would have run alone."""
+    from errors.metrology import TouchPlan
+
+    s = sphere_shape("ball", C, 0.02)
+    up, tilted = np.array([0, 0, 1.0]), np.array([np.sin(0.3), 0.0, np.cos(0.3)])
+    normal = np.array([up, tilted, up])
+    surface = np.array([C + 0.01 * up, C + 0.01 * tilted, C + [0.012, 0.0, 0.0115]])  # the third passes by
+    bad = TouchPlan(("ball",) * 3, surface, normal, -normal)
+    good = TouchPlan(("ball",) * 2, surface[:2], normal[:2], -normal[:2])
+    pr = Prober(G, [s], pretravel_sigma=1e-7, seed=2)
+    with pytest.raises(ProbingError, match="misses the artefact"):
+        pr.run(bad)
+    assert pr.batched_runs == 0
+    ref = Prober(G, [s], pretravel_sigma=1e-7, seed=2)
+    with pytest.raises(ProbingError, match="misses the artefact"):
+        ref.run(bad, batched=False)
+    _same_touches(pr.run(good), ref.run(good, batched=False))
+    assert pr.batched_runs == 1
