@@ -379,15 +379,12 @@ class Prober:
         if vm.has_backlash:
             motors = np.stack([z_start, z], axis=1).reshape(-1, 3)
             groups = np.repeat(np.arange(n), 2)
+            keep = None if both else np.arange(1, 2 * n, 2)
         else:
-            motors, groups = z, np.arange(n)
-        prep = vm.template.prepare_groups(motors, groups)
+            motors, groups, keep = z, None, None
+        prep = vm.template.prepare_groups(motors, groups, keep)
         if not np.all(prep.ok):
             raise _Fallback("a configuration without a nominal start")
-        if vm.has_backlash and not both:
-            keep = np.arange(1, 2 * n, 2)
-            prep = dataclasses.replace(prep, motors=prep.motors[keep], guess=prep.guess[keep], ok=prep.ok[keep],
-                                       njinv=prep.njinv[keep])
         if vm.has_backlash and both:
             sides = np.stack([sides[0], sides[1]], axis=1).reshape(-1, 3)
             geoms = np.repeat([self._geoms[t] for t in targets], 2)
@@ -508,18 +505,21 @@ class Prober:
 
         q = quasi_static(lay, motors, raw)
         row = np.arange(1, 2 * n, 2) if vm.has_backlash else np.arange(n)
-        vm._last, vm._side = lst, sd
         evals = [len(history[k]) + 1 for k in range(n)]
+        encs = [q.encoders[row[k]] + self.encoder_sigma * noise[k] for k in range(n)]
+        if self.mode == "encoder":  # row by row arithmetic (the trilateration): one call for the plan
+            centres = self.estimate(np.array(encs), q.lasers[row])
+        else:
+            centres = [self.estimate(encs[k], q.lasers[row[k]]) for k in range(n)]
+        vm._last, vm._side = lst, sd
         self.evaluations += sum(evals)
         out = []
         for k in range(n):
             surface, normal, dk, st, dep = planned[k]
             s_k, fs = result[k]
             r = row[k]
-            enc = q.encoders[r] + self.encoder_sigma * noise[k]
-            las = q.lasers[r]
             out.append(Touch(target=targets[k], surface=surface, normal=normal, approach=dk, start=st, pretravel=dep,
                              s=float(s_k), distance=float(fs - dep), evaluations=evals[k], motors=zl[k].copy(),
-                             encoders=enc, lasers=las, centre_true=q.tip_true[r].copy(),
-                             centre=np.asarray(self.estimate(enc, las), float)))
+                             encoders=encs[k], lasers=q.lasers[r], centre_true=q.tip_true[r].copy(),
+                             centre=np.array(centres[k], float)))
         return tuple(out)

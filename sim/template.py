@@ -192,16 +192,19 @@ class Template:
             self._prepared.popitem(last=False)
         return out
 
-    def prepare_groups(self, motors: np.ndarray, groups) -> Prepared:
+    def prepare_groups(self, motors: np.ndarray, groups=None, keep=None) -> Prepared:
         """:meth:`prepare` of several batches at once, bit for bit: row k of the result is row k
         of ``prepare(motors[groups == groups[k]])`` (each group's nominal forward as its own call,
-        :func:`kinematics.mechanism.forward_groups`); not cached. For a rigid frame only."""
+        :func:`kinematics.mechanism.forward_groups`; None: every row alone), only the rows ``keep``
+        (an index array; None: all); not cached. For a rigid frame only."""
         from kinematics.mechanism import forward_groups
 
         if self.layout.elastic is not None:
             raise SimError("prepare_groups is for the rigid frame")
         z = np.ascontiguousarray(motors, dtype=float)
         tip, _, lengths, rotation, ok = forward_groups(self.geometry, z, groups)
+        if keep is not None:
+            z, tip, lengths, rotation, ok = z[keep], tip[keep], lengths[keep], rotation[keep], ok[keep]
         return self._prepare(z, tip, rotation, lengths, ok)
 
     def _prepare(self, z, tip, rotation, lengths, ok) -> Prepared:
