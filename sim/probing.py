@@ -322,7 +322,7 @@ class Prober:
         if batched and self._batchable():
             saved = self._snapshot()
             try:
-                out = self._run_batched(plan)
+                out = self._run_batched(plan.targets, plan.surface, plan.normal, plan.approach)
             except Exception:  # noqa: BLE001 -- the reference decides (and raises its own error)
                 self._restore(saved)
                 out = None
@@ -338,6 +338,26 @@ class Prober:
             for k in range(len(plan)):
                 progress(k + 1, len(plan))
         return out
+
+    def run_plans(self, plans, *, batched: bool = True) -> tuple:
+        """``tuple(self.run(plan) for plan in plans)``, the plans' touches batched together (every
+        workspace check first; anything the batch cannot promise: rewound, then plan by plan)."""
+        plans = list(plans)
+        if batched and self._batchable() and plans:
+            saved = self._snapshot()
+            try:
+                for plan in plans:
+                    self.check_reachable(plan)
+                touches = self._run_batched(
+                    tuple(t for plan in plans for t in plan.targets), np.concatenate([plan.surface for plan in plans]),
+                    np.concatenate([plan.normal for plan in plans]), np.concatenate([plan.approach for plan in plans]))
+            except Exception:  # noqa: BLE001 -- the reference decides (and raises its own error)
+                self._restore(saved)
+            else:
+                self.batched_runs += len(plans)
+                ends = np.cumsum([len(plan) for plan in plans])
+                return tuple(touches[e - len(plan):e] for plan, e in zip(plans, ends))
+        return tuple(self.run(plan, batched=batched) for plan in plans)
 
     # ---- the batched touches ------------------------------------------------------------------
     def _batchable(self) -> bool:
@@ -395,18 +415,19 @@ class Prober:
                                       distance=None if random else (self._probe, geoms))
         return raw, prep.motors
 
-    def _run_batched(self, plan):
+    def _run_batched(self, targets, surface, normal, approach):
+        """The touches (targets (n,), surface, normal, approach (n, 3)) in one batch (:meth:`run`)."""
         from kinematics.mechanism import inverse_each
 
         p, vm, lay = self.probe, self.vm, self.vm.template.layout
-        n = len(plan)
+        n = len(targets)
         if n == 0:
             return ()
         planned, noise = [], []
         for k in range(n):  # the prober's draws in the reference's order: pre-travel, then the latch's noise
-            planned.append(self._plan_touch(plan.targets[k], plan.surface[k], plan.normal[k], plan.approach[k]))
+            planned.append(self._plan_touch(targets[k], surface[k], normal[k], approach[k]))
             noise.append(self.rng.standard_normal(3))
-        targets = list(plan.targets)
+        targets = list(targets)
         start = np.array([t[3] for t in planned])
         d = np.array([t[2] for t in planned])
         depth = [t[4] for t in planned]

@@ -272,25 +272,35 @@ def _same_touches(a, b):
 @pytest.mark.parametrize("sources", [None, ("ed", "es", "eb")], ids=["table1-with-backlash", "no-backlash"])
 def test_the_batched_touches_are_the_sequential_ones_to_the_bit(sources):
     """Prober.run searches the touches of a plan together (one batched inverse, nominal start and
-    solve per step) and latches them in one batch; every recorded touch, the draws after it and
-    the backlash history are the sequential reference's (Prober.touch one after another) to the
-    bit: a sphere, a distance and a plane on a Table 1 twin with backlash and noise (pre-travel
-    variation, laser noise, em repeatability), and on one without backlash."""
+    solve per step) and latches them in one batch, Prober.run_plans several plans so; every
+    recorded touch, the draws after it and the backlash history are the sequential reference's
+    (Prober.touch one after another) to the bit: a sphere, a distance and a plane on a Table 1
+    twin with backlash and noise (pre-travel variation, laser noise, em repeatability), and on
+    one without backlash."""
     tasks = validation_tasks(G)
     small = (sphere_task(C + [0.02, -0.015, -0.02], G.artefacts.sphere_diameter, 7, name="s7"),) + tasks[1:]
     shapes = [s for task in small for s in task.shapes]
     t = G.error_table("actual")
     kw = dict(perturbation=Perturbation.draw(G, "actual", seed=3, **({} if sources is None else {"sources": sources})),
               pretravel_sigma=t.standard_uncertainty(t.ep), seed=11)
-    fast, ref = Prober(G, shapes, **kw), Prober(G, shapes, **kw)
+    fast, ref, together = Prober(G, shapes, **kw), Prober(G, shapes, **kw), Prober(G, shapes, **kw)
     assert fast.vm.has_backlash == (sources is None)
-    for task in small:
-        _same_touches(fast.run(task.plan), ref.run(task.plan, batched=False))
+    all_at_once = together.run_plans([task.plan for task in small])  # the three plans in one batch
+    for task, touches in zip(small, all_at_once):
+        expected = ref.run(task.plan, batched=False)
+        _same_touches(fast.run(task.plan), expected)
+        _same_touches(touches, expected)
         assert np.array_equal(fast.vm._side, ref.vm._side) and np.array_equal(fast.vm._last, ref.vm._last)
         assert fast.evaluations == ref.evaluations
-    assert fast.batched_runs == len(small) and ref.batched_runs == 0
-    assert np.array_equal(fast.rng.standard_normal(4), ref.rng.standard_normal(4))
-    assert np.array_equal(fast.vm.rng.standard_normal(4), ref.vm.rng.standard_normal(4))
+    assert fast.batched_runs == together.batched_runs == len(small) and ref.batched_runs == 0
+    for pr in (fast, together):
+        assert np.array_equal(pr.vm._side, ref.vm._side) and np.array_equal(pr.vm._last, ref.vm._last)
+        assert pr.evaluations == ref.evaluations
+        assert np.array_equal(pr.vm.data.qpos, ref.vm.data.qpos)  # the twin holds the last latch
+    draws = ref.rng.standard_normal(4), ref.vm.rng.standard_normal(4)
+    for pr in (fast, together):
+        assert np.array_equal(pr.rng.standard_normal(4), draws[0])
+        assert np.array_equal(pr.vm.rng.standard_normal(4), draws[1])
 
 
 def test_a_failing_touch_in_a_batch_raises_the_sequential_error():
@@ -313,3 +323,5 @@ def test_a_failing_touch_in_a_batch_raises_the_sequential_error():
         ref.run(bad, batched=False)
     _same_touches(pr.run(good), ref.run(good, batched=False))
     assert pr.batched_runs == 1
+    with pytest.raises(ProbingError, match="misses the artefact"):  # plans together: the same error
+        Prober(G, [s], pretravel_sigma=1e-7, seed=2).run_plans([good, bad])

@@ -209,8 +209,9 @@ def coverage_task(seeds: tuple, job: _Job) -> dict:
             rng = np.random.default_rng(independent_seeds(mc_seed, 1, si)[0])
         prober = Prober(g, shapes, perturbation=pert, measuring=measuring, pretravel_sigma=u(t.ep),
                         pretravel_distribution=t.distribution, seed=independent_seeds(noise_seed, 1, si)[0])
-        for task in job.tasks:
-            value = _measure(prober, task)
+        measured = prober.run_plans([task.plan for task in job.tasks])  # as task by task, batched together
+        for task, touches in zip(job.tasks, measured):
+            value = float(task.value(np.array([t.centre for t in touches]), prober.probe))
             if state == "nominal":
                 out[(task.kind, state)] = (value, np.nan, np.nan)
             else:
@@ -235,7 +236,3 @@ def reduced_en_coverage(geometry: Geometry, *, machines: int = REDUCED_MACHINES,
     return en_coverage(geometry, machines=machines, values=values, seed=seed, states=tuple(states), trials=trials,
                        nominal_trials=nominal_trials, executor=executor, progress=progress, wait=wait)
 
-
-def _measure(prober: Prober, task) -> float:
-    touches = prober.run(task.plan)
-    return float(task.value(np.array([t.centre for t in touches]), prober.probe))
