@@ -238,21 +238,29 @@ class MachineKnowledge:
         direction = np.ones((m, 1, 3, 3))
         direction[..., :2] = v[:, 9:15].reshape(m, 1, 3, 2)
         dead = v[:, 15:18].reshape(m, 1, 3)
-        # the machine read (z, r); the truth behind those readings: reading minus its noise
-        motor = z - self.sigma_encoder * unit((m, n, 3))
+        # the machine read (z, r); the truth behind those readings: reading minus its noise. (The
+        # arrays (trials, n, ...) are worked in place: the same operations, fewer passes.)
+        motor = unit((m, n, 3))
+        motor *= self.sigma_encoder
+        np.subtract(z, motor, out=motor)  # z - sigma_encoder N
         if self.sigma_backlash:  # h: one per motor and machine, >= 0; the pivot lags its encoder by s h
-            motor = motor - s * (self.sigma_backlash * np.abs(unit((m, 1, 3))))
-        reading = r - self.sigma_laser * unit((m, n, 3))
+            motor -= s * (self.sigma_backlash * np.abs(unit((m, 1, 3))))
+        reading = unit((m, n, 3))
+        reading *= self.sigma_laser
+        np.subtract(r, reading, out=reading)  # r - sigma_laser N
         common = self.sigma_common_length * unit((m, 1, 1))  # the lasers read long by it
-        pivots = home + motor[..., :, None] * direction
-        lengths = dead + reading - common
+        pivots = np.multiply(motor[..., :, None], direction)
+        pivots += home  # home + motor direction
+        lengths = np.add(dead, reading, out=reading)
+        lengths -= common
         true, ok = trilaterate(pivots, lengths, strict=False)
         if not np.all(ok):
             raise InputError(f"{int(np.sum(~ok))} drawn machines have no tip at a touch: the knowledge's "
                              "spread is too large for the measuring model")
-        true = true + self.sigma_ball * unit((m, 1, 3))
-        err = c - true
-        return err + self.sigma_pretravel * unit((m, n, 1)) * d
+        true += self.sigma_ball * unit((m, 1, 3))
+        err = np.subtract(c, true, out=true)
+        err += self.sigma_pretravel * unit((m, n, 1)) * d
+        return err
 
     def _unit(self, rng: np.random.Generator):
         """Draws of zero mean and unit variance from :attr:`distribution`: ``unit(shape)``."""
