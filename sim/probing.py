@@ -66,6 +66,23 @@ class ProbingError(SimError):
 
 
 _REACHABLE: "weakref.WeakKeyDictionary[Geometry, dict]" = weakref.WeakKeyDictionary()
+_SCENES: "weakref.WeakKeyDictionary[Geometry, dict]" = weakref.WeakKeyDictionary()
+
+
+def _scene(geometry, shapes, spec):
+    """``sim.artefacts.scene_spec``, the same object for the same geometry and shapes (without an
+    explicit ``spec``), so that every twin of an ensemble shares its compiled template."""
+    if spec is not None:
+        return scene_spec(geometry, shapes, spec)
+    cache = _SCENES.setdefault(geometry, {})
+    key = tuple((s.name, s.kind, np.asarray(s.centre, float).tobytes(), np.asarray(s.rotation, float).tobytes(),
+                 np.asarray(s.half, float).tobytes()) for s in shapes)
+    out = cache.get(key)
+    if out is None:
+        out = cache[key] = scene_spec(geometry, shapes)
+        if len(cache) > 16:
+            cache.pop(next(iter(cache)))
+    return out
 
 
 def _reachable(geometry, pts):
@@ -170,7 +187,7 @@ class Prober:
         self.shapes = {s.name: s for s in shapes}
         pert, self.encoder_sigma = probing_perturbation(Perturbation.none() if perturbation is None else perturbation)
         vm_seed, probe_seed = independent_seeds(seed, 2, 1405)
-        self.vm = VirtualMachine(geometry, pert, spec=scene_spec(geometry, self.shapes.values(), spec), seed=vm_seed)
+        self.vm = VirtualMachine(geometry, pert, spec=_scene(geometry, tuple(self.shapes.values()), spec), seed=vm_seed)
         self.rng = np.random.default_rng(probe_seed)
         self.pretravel_sigma, self.tol = float(pretravel_sigma), float(tol)
         m = self.vm.model

@@ -271,6 +271,7 @@ def _batched_inverse(jac) -> np.ndarray:
 
 
 _TEMPLATES: collections.OrderedDict = collections.OrderedDict()
+_SPEC_TEMPLATES: collections.OrderedDict = collections.OrderedDict()  # explicit specs: (spec, template)
 
 
 RECORDING_PREFIX = "record_"
@@ -299,10 +300,20 @@ def template(geometry: Geometry, structure: tuple = (), settings: ModelSettings 
     ``record`` (the model with the recording sensors of dynamic runs), ``frame`` ("rigid" or
     "elastic", :func:`sim.machine.machine_spec`) and ``bearings`` (None: the machine file's)).
 
-    ``spec`` (an explicit starting model) bypasses the cache.
+    ``spec`` (an explicit starting model, e.g. the probe's scene) is cached by that object's
+    identity (a spec is not edited once a template was made from it).
     """
     if spec is not None:
-        return Template(geometry, settings, structure, spec=spec, record=record, frame=frame, bearings=bearings)
+        key = (id(spec), _geometry_key(geometry), settings, tuple(structure), bool(record), frame, bearings)
+        hit = _SPEC_TEMPLATES.get(key)
+        if hit is not None and hit[0] is spec:
+            _SPEC_TEMPLATES.move_to_end(key)
+            return hit[1]
+        t = Template(geometry, settings, structure, spec=spec, record=record, frame=frame, bearings=bearings)
+        _SPEC_TEMPLATES[key] = (spec, t)
+        if len(_SPEC_TEMPLATES) > _CACHE_SIZE:
+            _SPEC_TEMPLATES.popitem(last=False)
+        return t
     on = geometry.physics.bearings.enabled if bearings is None else bool(bearings)
     key = (_geometry_key(geometry), settings, tuple(structure), bool(record), frame, on and frame == "elastic")
     t = _TEMPLATES.get(key)
