@@ -491,7 +491,7 @@ class Prober:
                 dist = raw["distance"].reshape(n, 2)
                 tip = raw["sensordata"][:, lay.tip_sensor:lay.tip_sensor + 3].reshape(n, 2, 3)
                 last, side = zl.copy(), s1[1].copy()
-                hint = zl.copy()
+                hint, z_first = zl.copy(), zl.copy()
                 hint_pose = tuple(a.copy() for a in pose[0])
                 nxt = {}
                 for j, k in enumerate(ks):
@@ -529,16 +529,23 @@ class Prober:
         zl = inv(x, hint, hint_pose)
         sides = self._sides(z_start, zl, last, side)
         raw, motors = self._physics(zl, z_start, sides, targets, random=True, both=True)
-        # the side history, exactly: replay every evaluation in the reference's order
-        lst, sd = vm._last.copy(), vm._side.copy()
-        for k in range(n):
-            for zk in history[k] + [zl[k]]:
-                s0, s1 = self._sides(z_start[k][None], zk[None], lst[None], sd[None])
-                lst, sd = zk.copy(), s1[0].copy()
-            if vm.has_backlash and k + 1 < n:  # touch k+1 started after this latch, not its s = L
-                sign = np.sign(z_start[k + 1] - zl[k])
-                if np.any(sign == 0) or not np.array_equal(sign, np.sign(z_start[k + 1] - history[k][1])):
+        # the side history: each touch's own is exact; touch k+1 began after touch k's latch, not
+        # after its s = L (the prediction): the same sides where every motor moves the same way
+        if vm.has_backlash:
+            if n > 1:
+                sign = np.sign(z_start[1:] - zl[:-1])
+                if np.any(sign == 0) or not np.array_equal(sign, np.sign(z_start[1:] - z_first[:-1])):
                     raise _Fallback("the order of motion differs from its prediction")
+            lst, sd = zl[-1].copy(), sides[1][-1].copy()
+        else:  # the sides only record the motion: replayed (each motor's last move)
+            lst, sd = vm._last.tolist(), vm._side.tolist()
+            for k in range(n):
+                for zk in [*history[k], zl[k]]:
+                    for c, (new, old) in enumerate(zip(zk.tolist(), lst)):
+                        if new != old:
+                            sd[c] = -1.0 if new > old else 1.0
+                    lst = zk.tolist()
+            lst, sd = np.array(lst), np.array(sd)
         from .machine import quasi_static
 
         q = quasi_static(lay, motors, raw)
