@@ -225,7 +225,7 @@ def reduced_en_coverage(geometry: Geometry, *, machines: int = REDUCED_MACHINES,
                         trials: int = REDUCED_TRIALS, executor=None, progress=None, wait: bool = True):
     """The reduced check of ``tetracmm validate``: :func:`en_coverage` over ``machines`` machines
     (default :data:`REDUCED_MACHINES`, the three tasks) in ``states`` (default the uncalibrated
-    state only: a calibrated machine costs a calibration on the twin, about 1 s, against 0.3 s
+    state only: a calibrated machine costs a calibration on the twin, about 1 s, against 0.03 s
     for its 36 touches), with fixed Monte Carlo runs (``nominal_trials`` per task for the
     shared uncalibrated U, ``trials`` per calibrated machine and task). With 20 machines the
     binomial 99 % interval is [0.80, 1.00]: a task with the right U passes with probability
