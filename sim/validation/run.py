@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -315,10 +316,14 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
         pending_el = {t: elastic_errors(t, executor) for t in values} if elastic_on else {}
         en = reduced_en_coverage(geometry, machines=en_machines, seed=seed, nominal_trials=mc_trials,
                                  executor=executor, progress=stage("E_n coverage"), wait=False) if en_machines else None
-        thermal, bounds = _here(geometry, tips, values, sources)  # while the workers run the tasks
-        ensembles = sum((checks(t, pending[t]) for t in values), ())
-        elastic_ens = sum((elastic_checks(t, pending_el[t]) for t in pending_el), ())
-        columns = column_check(geometry, tips, executor=executor, progress=stage("column check"))
+        # the column check's own Jacobians on a thread: its tasks join the queue now, not after the
+        # ensembles' AM and MC below (the workers never wait for this process)
+        with ThreadPoolExecutor(1) as here:
+            columns_f = here.submit(column_check, geometry, tips, executor=executor, progress=stage("column check"))
+            thermal, bounds = _here(geometry, tips, values, sources)  # while the workers run the tasks
+            ensembles = sum((checks(t, pending[t]) for t in values), ())
+            elastic_ens = sum((elastic_checks(t, pending_el[t]) for t in pending_el), ())
+            columns = columns_f.result()
         nominal = nominal_f.result()  # its machine is None: the log rebuilds the nominal machine
         p30 = tuple(f.result() for f in p30_f)
         elastic = elastic_f.result()
