@@ -157,8 +157,8 @@ def _mech_and_lengths(state, maps, skip=frozenset()):
     (:func:`errors.jacobian.skipped_groups`) are left out, their columns zero.
     """
     dpdq, dldq = _input_maps_skipping(state, "encoder", "b", skip)
-    j = np.einsum("...ij,...jk->...ik", maps["X_P"], dpdq)
-    lm = np.einsum("...ij,...jk->...ik", maps["L_P"], dpdq)
+    j = _times_pivot_map(maps["X_P"], dpdq, skip)
+    lm = _times_pivot_map(maps["L_P"], dpdq, skip)
     j[..., INDEX.etheta] += maps["X_beta"].sum(-1)
     lm[..., INDEX.etheta] += maps["L_beta"].sum(-1)
     dgamma = line_angle_jacobian(state.geometry, state.lengths).reshape(state.shape + (3, 6))
@@ -175,6 +175,32 @@ def _mech_and_lengths(state, maps, skip=frozenset()):
         j[..., INDEX.elastic] += maps["X_beta"] @ dela
         lm[..., INDEX.elastic] += maps["L_beta"] @ dela
     return j, lm, dldq
+
+
+#: the groups whose columns of the encoder mode's dP/dq are general (the others: a unit vector in
+#: each pivot coordinate's column, zero elsewhere; :func:`errors.jacobian.input_maps`)
+_GENERAL_GROUPS = ("thermal", "components")
+
+
+def _times_pivot_map(x, dpdq, skip):
+    """``x @ dpdq`` (..., r, N) for x (..., r, 9) and the encoder mode's dP/dq (..., 9, N), the
+    groups in ``skip`` left out (zero columns there), by its structure: the pivot columns are x's
+    own, the thermal and component columns the sums over the nine rows in the order of
+    ``numpy.einsum("...ij,...jk->...ik")`` (the reference, to the bit: tested), every other
+    column zero. Non-finite x (0 * inf): that einsum itself."""
+    if not np.all(np.isfinite(x)):
+        return np.einsum("...ij,...jk->...ik", x, dpdq)
+    out = np.zeros(x.shape[:-1] + (dpdq.shape[-1],))
+    out[..., INDEX.pivot.reshape(-1)] = x
+    general = [np.ravel(getattr(INDEX, grp)) for grp in _GENERAL_GROUPS if grp not in skip]
+    if general:
+        cols = np.concatenate(general)
+        d = dpdq[..., cols]  # (..., 9, k)
+        acc = x[..., :, 0, None] * d[..., None, 0, :]
+        for m in range(1, 9):
+            acc += x[..., :, m, None] * d[..., None, m, :]
+        out[..., cols] = acc
+    return out
 
 
 def mechanism_jacobian(state: NominalState) -> np.ndarray:

@@ -205,8 +205,9 @@ class ColumnCheck:
         return dataclasses.asdict(self)
 
 
-def _injections(geometry: Geometry, delta: float):
-    """parameter -> (Perturbation, note): a physical change realising that one parameter."""
+def _injections(geometry: Geometry, delta: float, only=None):
+    """parameter -> (Perturbation, note): a physical change realising that one parameter (the
+    component parameters, whose seeded profiles cost a draw each, only those in ``only`` when given)."""
     out = {}
     for c, axis in enumerate("xyz"):
         for i, leg in enumerate(LEGS):
@@ -263,6 +264,8 @@ def _injections(geometry: Geometry, delta: float):
                       "rotation)",
             "linearity": "laser {leg}'s linearity error (its seeded profile, rms {rms}, at the reading)"}
     for name in COMPONENT_NAMES:
+        if only is not None and name not in only:
+            continue
         source, i, c = component_parameter(name)
         comp = single_component(geometry, name, delta)
         axis = {"straightness": ("e_r", "e_t"), "pitch_yaw": ("pitch", "yaw"), "runout": "xyz",
@@ -306,7 +309,7 @@ def column_task(name: str, geometry: Geometry, motors, delta: float, jac: dict, 
     m^2 the fused mode's weights, as in its Jacobian). Returns the
     parameter's ``worst``, ``zero``, ``ok``, ``gap`` and (bore offsets in encoder mode, zero to
     first order) ``second`` / ``second_bound`` per mode, and its ``note``."""
-    pert, note = _injections(geometry, delta)[name]
+    pert, note = _injections(geometry, delta, only=(name,))[name]
     if pert is None:
         pert = _etheta_perturbation(geometry, motors, delta / geometry.home_leg_length)
     field = _thermal_field(name)

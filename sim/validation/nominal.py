@@ -11,12 +11,15 @@ import dataclasses
 
 import numpy as np
 
-from errors import INDEX, InputModel, NominalState, jacobian, reading_model
+from errors import INDEX, N_PARAMETERS, InputModel, NominalState, jacobian, reading_model
 from kinematics import MODES, PAPER_GAIN_LIMIT, Geometry, lengths_from_lasers, measure, random_configurations
 
 from .. import VirtualMachine, build_trajectory, run_trajectory
 
 __all__ = ["NominalAgreement", "nominal_agreement", "PAPER_GAIN_LIMIT"]
+
+#: rows of the dynamic run's Jacobians formed at once (a few MB: the arrays stay in the cache)
+_CHUNK = 2048
 
 # PAPER_GAIN_LIMIT (kinematics): paper-mode points with a larger gain are excluded (first order fails)
 
@@ -105,11 +108,15 @@ def _residual_bound(geometry, est, use, residual, mode, weights):
     pivot coordinate and leg length off by at most r, each leg angle by at most 2 r / l_min
     (the frame modes: each leg's axis off its pivot by r across it, the bore offsets' columns),
     through the analytic Jacobian at the measured state."""
-    state = NominalState(geometry, est.tip[use], est.motors[use], est.pivots[use], est.lengths[use])
     frame = mode in ("mechanism", "fused")
     cols = np.concatenate([INDEX.pivot.ravel(), INDEX.length, INDEX.bore.ravel() if frame else [INDEX.etheta]])
-    # only the columns read here are formed (the others zero; these the full Jacobian's to the bit)
-    jac = np.linalg.norm(jacobian(state, mode=mode, inputs=weights, columns=cols), axis=-2)  # (n, N) column norms
+    tip, motors, pivots, lengths = est.tip[use], est.motors[use], est.pivots[use], est.lengths[use]
+    jac = np.empty((len(tip), N_PARAMETERS))  # (n, N) column norms
+    for start in range(0, len(tip), _CHUNK):  # row by row the same: chunks that stay in the cache
+        rows = slice(start, start + _CHUNK)
+        state = NominalState(geometry, tip[rows], motors[rows], pivots[rows], lengths[rows])
+        # only the columns read here are formed (the others zero; these the full Jacobian's to the bit)
+        jac[rows] = np.linalg.norm(jacobian(state, mode=mode, inputs=weights, columns=cols), axis=-2)
     per_r = jac[:, INDEX.pivot.ravel()].sum(-1) + jac[:, INDEX.length].sum(-1)
     if frame:
         per_r = per_r + jac[:, INDEX.bore.ravel()].sum(-1)
