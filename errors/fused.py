@@ -57,7 +57,7 @@ import numpy as np
 
 from kinematics import FusedEstimate, frame_tip, fuse, inv3, readonly, trilateration_jacobians
 
-from .jacobian import _input_maps_skipping, skipped_groups
+from .jacobian import _input_maps_skipping, _length_map, skipped_groups
 from .elastic import angle_errors, elastic_angle_map
 from .model import NominalState, line_angle_jacobian, line_geometry, rotation_angle_jacobian
 from .exceptions import InputError
@@ -156,7 +156,19 @@ def _mech_and_lengths(state, maps, skip=frozenset()):
     (:func:`errors.model.line_angle_jacobian`). The groups in ``skip``
     (:func:`errors.jacobian.skipped_groups`) are left out, their columns zero.
     """
-    dpdq, dldq = _input_maps_skipping(state, "encoder", "b", skip)
+    if all(grp in skip for grp in _GENERAL_GROUPS):  # dP/dq only its unit pivot columns: not formed
+        maps_ = {}
+
+        def dpdq():
+            if not maps_:
+                maps_["p"] = _input_maps_skipping(state, "encoder", "b", skip)[0]
+            return maps_["p"]
+        dldq = _length_map(state.shape)
+    else:
+        p_map, dldq = _input_maps_skipping(state, "encoder", "b", skip)
+
+        def dpdq():
+            return p_map
     j = _times_pivot_map(maps["X_P"], dpdq, skip)
     lm = _times_pivot_map(maps["L_P"], dpdq, skip)
     j[..., INDEX.etheta] += maps["X_beta"].sum(-1)
@@ -183,19 +195,19 @@ _GENERAL_GROUPS = ("thermal", "components")
 
 
 def _times_pivot_map(x, dpdq, skip):
-    """``x @ dpdq`` (..., r, N) for x (..., r, 9) and the encoder mode's dP/dq (..., 9, N), the
-    groups in ``skip`` left out (zero columns there), by its structure: the pivot columns are x's
-    own, the thermal and component columns the sums over the nine rows in the order of
-    ``numpy.einsum("...ij,...jk->...ik")`` (the reference, to the bit: tested), every other
-    column zero. Non-finite x (0 * inf): that einsum itself."""
+    """``x @ dpdq()`` (..., r, N) for x (..., r, 9) and the encoder mode's dP/dq (..., 9, N) (``dpdq``
+    a function returning it, called only where it is read), the groups in ``skip`` left out (zero
+    columns there), by its structure: the pivot columns are x's own, the thermal and component
+    columns the sums over the nine rows in the order of ``numpy.einsum("...ij,...jk->...ik")`` (the
+    reference, to the bit: tested), every other column zero. Non-finite x (0 * inf): that einsum."""
     if not np.all(np.isfinite(x)):
-        return np.einsum("...ij,...jk->...ik", x, dpdq)
-    out = np.zeros(x.shape[:-1] + (dpdq.shape[-1],))
+        return np.einsum("...ij,...jk->...ik", x, dpdq())
+    out = np.zeros(x.shape[:-1] + (N_PARAMETERS,))
     out[..., INDEX.pivot.reshape(-1)] = x
     general = [np.ravel(getattr(INDEX, grp)) for grp in _GENERAL_GROUPS if grp not in skip]
     if general:
         cols = np.concatenate(general)
-        d = dpdq[..., cols]  # (..., 9, k)
+        d = dpdq()[..., cols]  # (..., 9, k)
         acc = x[..., :, 0, None] * d[..., None, 0, :]
         for m in range(1, 9):
             acc += x[..., :, m, None] * d[..., None, m, :]

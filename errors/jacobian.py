@@ -102,10 +102,7 @@ def _input_maps(state, mode, reference, skip=frozenset()):
     r = _check_mode(mode, reference)
     batch = state.shape
     dpdq = np.zeros(batch + (9, N_PARAMETERS))
-    dldq = np.zeros(batch + (3, N_PARAMETERS))
-    for i in range(3):
-        dldq[..., i, INDEX.length[i]] = 1.0
-    dldq[..., :, INDEX.common_length] = 1.0  # ecos, eab: added to every length
+    dldq = _length_map(batch)
     if mode == "encoder":  # the bore offsets: zero to first order (module docstring)
         for i in range(3):
             for c in range(3):
@@ -148,6 +145,16 @@ def _input_maps(state, mode, reference, skip=frozenset()):
                 row[..., INDEX.pivot[j, c]] += 1.0
             dpdq[..., 3 * j + c, :] = row
     return _thermal(state, dpdq, skip), _thermal(state, dldq, skip)
+
+
+def _length_map(batch):
+    """dL/dq (*batch, 3, N) without the thermal and component columns (zero there): the identity
+    on l_a..l_c and ones in the ecos and eab columns, in every mode."""
+    dldq = np.zeros(batch + (3, N_PARAMETERS))
+    for i in range(3):
+        dldq[..., i, INDEX.length[i]] = 1.0
+    dldq[..., :, INDEX.common_length] = 1.0  # ecos, eab: added to every length
+    return dldq
 
 
 def _thermal(state, a, skip):

@@ -127,3 +127,41 @@ def test_fused_mode_needs_its_weights(points_state):
         ReadingModel(InputModel(np.zeros(N_PARAMETERS)), noise=-1.0)
     with pytest.raises(InputError, match="singular"):
         cramer_rao(points_state, InputModel(np.zeros(N_PARAMETERS)))
+
+
+def _einsum_pivot_map(x, dpdq, skip):
+    """The reference of errors.fused._times_pivot_map: the full product of the dense map."""
+    return np.einsum("...ij,...jk->...ik", x, dpdq())
+
+
+@pytest.mark.parametrize("values", ["design", "actual"])
+def test_structured_products_are_the_dense_products_to_the_bit(geometry, states, monkeypatch, values):
+    """The frame modes' x @ dP/dq by its structure (errors.fused._times_pivot_map, dP/dq not formed
+    where only its unit pivot columns are read) against the dense einsum it replaces: G, the
+    readings' covariance, and the mechanism and fused Jacobians (every column, and only some
+    columns asked for), bit for bit; also at a point where the frame maps are not finite."""
+    import errors.fused as fused
+
+    rm = fused.reading_model(InputModel.from_table(geometry, values))
+    sing = NominalState(geometry, *(np.concatenate([a, a[:1]]) for a in
+                                    (states[1].tip, states[1].motors, states[1].pivots, states[1].lengths)))
+    maps = frame_maps(sing)
+    maps["X_P"][-1, 0, 0] = np.inf  # a non-finite map: the dense product's NaN columns
+    cols = np.concatenate([INDEX.pivot.ravel(), INDEX.length, INDEX.bore.ravel()])
+
+    def run():
+        out = []
+        for st in states:
+            out += [reading_jacobian(st), rm.covariance(st), jacobian(st, mode="mechanism"),
+                    jacobian(st, mode="fused", inputs=rm), jacobian(st, mode="fused", inputs=rm, columns=cols),
+                    jacobian(st, mode="mechanism", columns=cols)]
+        for skip in (frozenset(), fused._variance_skip(rm)):
+            out += list(fused._mech_and_lengths(sing, maps, skip))
+        return out
+
+    new = run()
+    monkeypatch.setattr(fused, "_times_pivot_map", _einsum_pivot_map)
+    ref = run()
+    for a, b in zip(ref, new):
+        np.testing.assert_array_equal(a, b)
+    assert np.isnan(new[-3][-1]).any() and np.isfinite(new[-3][:-1]).all()  # j: the dense NaN kept

@@ -311,3 +311,48 @@ def test_validate_compares_the_modes(tmp_path, capsys):
         assert mech["am_volumetric_3sigma_m"] > 1.5 * mech["crb_volumetric_3sigma_m"]
     report = (out / "report.md").read_text()
     assert "The measuring modes compared" in report and "| actual | fused | 6 |" in report
+
+
+def test_nominal_residual_bound_by_chunks_is_the_whole_to_the_bit(geometry, monkeypatch):
+    """The nominal check's dynamic bound, formed in chunks of rows (sim.validation.nominal._CHUNK),
+    equals the one-pass bound bit for bit in every mode (readings of random configurations, a few
+    points made singular so that the mask matters)."""
+    from errors import InputModel, reading_model
+    from kinematics import MODES, forward, lengths_from_lasers, measure, random_configurations
+    import sim.validation.nominal as nominal
+
+    rm = reading_model(InputModel.from_table(geometry, "actual"))
+    motors = random_configurations(geometry, np.random.default_rng(5), 70)
+    pose = forward(geometry, motors)
+    residual = np.random.default_rng(6).uniform(0, 1e-8, len(motors))
+    for mode in MODES:
+        est = measure(geometry, pose.motors, pose.lengths, mode=mode, strict=False,
+                      covariance=rm.weights(geometry) if mode == "fused" else None)
+        use = est.ok & (est.gain < 100.0)
+        use[::7] = False
+        monkeypatch.setattr(nominal, "_CHUNK", 16)
+        chunked = nominal._residual_bound(geometry, est, use, residual[use], mode, rm)
+        monkeypatch.setattr(nominal, "_CHUNK", 10_000)
+        whole = nominal._residual_bound(geometry, est, use, residual[use], mode, rm)
+        assert chunked.shape == (use.sum(),) and np.all(np.isfinite(whole)) and np.all(whole > 0)
+        np.testing.assert_array_equal(chunked, whole)
+
+
+def test_column_injection_alone_is_the_one_of_all(geometry):
+    """column_task builds only its own parameter's injection: a component's alone (``only``) is the
+    same perturbation (profiles, scale, note) as among all of them."""
+    from sim.validation.columns import COMPONENT_NAMES, _injections
+
+    every = _injections(geometry, 1e-6)
+    assert set(every) == set(CHECKED_PARAMETERS)
+    for name in (COMPONENT_NAMES[0], COMPONENT_NAMES[7], COMPONENT_NAMES[-1], "x_a", "eab"):
+        alone = _injections(geometry, 1e-6, only=(name,))
+        assert set(COMPONENT_NAMES) & set(alone) <= {name}
+        (p1, n1), (p2, n2) = every[name], alone[name]
+        assert n1 == n2
+        if name in COMPONENT_NAMES:
+            c1, c2 = p1.components, p2.components
+            assert c1.scale == c2.scale and c1.seed == c2.seed and set(c1.profiles) == set(c2.profiles)
+            m = np.linspace(-0.05, 0.05, 7)[:, None] * np.ones(3)
+            for a, b in zip(c1.guide(m), c2.guide(m)):
+                np.testing.assert_array_equal(a, b)
