@@ -91,10 +91,15 @@ def test_spectral_norm_closed_form_equals_the_svd(geometry, rng):
         ref = np.linalg.norm(x, ord=2, axis=(-2, -1))
         assert np.max(np.abs(norm2_3(x) - ref) / ref) <= 200 * eps
     assert np.all(gains[0] > 1) and np.all(gains[1] >= gains[0].min())
-    tiny_huge = np.stack([np.diag([1e-200, 1e-201, 0.0]), np.full((3, 3), 1e200)])
-    np.testing.assert_allclose(norm2_3(tiny_huge), [1e-200, 3e200], rtol=1e-15)
-    assert np.all(norm2_3(np.zeros((2, 3, 3))) == 0) and norm2_3(np.zeros((0, 3, 3))).shape == (0,)
-    assert np.isnan(norm2_3(np.full((3, 3), np.nan))) and norm2_3(np.eye(3)).shape == ()
+    mixed = np.concatenate([a[:40], np.stack([np.diag([1e-200, 1e-201, 0.0]), np.full((3, 3), 1e200),
+                                              np.zeros((3, 3)), np.full((3, 3), np.nan)])])
+    got = norm2_3(mixed)
+    np.testing.assert_allclose(got[:42], np.linalg.norm(mixed[:42], ord=2, axis=(-2, -1)), rtol=16 * eps, atol=0)
+    assert got[40] == 1e-200 and got[42] == 0 and np.isnan(got[43])
+    few = a[:5]  # small batches: the SVD itself
+    np.testing.assert_array_equal(norm2_3(few), np.linalg.norm(few, ord=2, axis=(-2, -1)))
+    assert norm2_3(np.zeros((0, 3, 3))).shape == (0,) and norm2_3(np.eye(3)).shape == ()
+    assert np.isnan(norm2_3(np.full((3, 3), np.nan)))
 
 
 def test_gain_is_the_spectral_norm_of_d_tip_d_lengths(geometry, rng):
