@@ -44,10 +44,38 @@ def det3(m) -> np.ndarray:
 def inv3(m) -> np.ndarray:
     """Inverse of (..., 3, 3) matrices by the adjugate (singular: inf/NaN entries).
 
-    Float, or complex for complex input (the adjugate is analytic: complex-step safe)."""
-    adj, det = _cof(_numeric(m))
+    Float, or complex for complex input (the adjugate is analytic: complex-step safe). A few
+    real matrices (the single points of a probing run): the same operations on Python floats
+    (IEEE double, each rounded as numpy rounds it: the same bits, tested), without numpy's
+    per-call cost."""
+    a = _numeric(m)
+    if a.dtype == np.float64 and a.ndim >= 2 and a.size <= 9 * _SCALAR_INV and a.shape[-2:] == (3, 3):
+        out = _inv3_scalar(a)
+        if out is not None:
+            return out
+    adj, det = _cof(a)
     with np.errstate(divide="ignore", invalid="ignore"):
         return adj / det[..., None, None]
+
+
+#: matrices up to which :func:`inv3` runs on Python floats
+_SCALAR_INV = 8
+
+
+def _inv3_scalar(m):
+    """:func:`_cof` and the division of :func:`inv3` on Python floats, the same operations in the
+    same order; None where a determinant is 0 or not finite (numpy's inf/NaN there)."""
+    rows = m.reshape(-1, 9).tolist()
+    out = []
+    for a, b, c, d, e, f, g, h, i in rows:
+        adj = (e * i - f * h, c * h - b * i, b * f - c * e,
+               f * g - d * i, a * i - c * g, c * d - a * f,
+               d * h - e * g, b * g - a * h, a * e - b * d)
+        det = a * adj[0] + b * adj[3] + c * adj[6]
+        if not (det != 0.0 and math.isfinite(det)):
+            return None
+        out.append([v / det for v in adj])
+    return np.array(out).reshape(m.shape)
 
 
 def solve3(m, b) -> np.ndarray:

@@ -117,3 +117,32 @@ def test_gain_is_the_spectral_norm_of_d_tip_d_lengths(geometry, rng):
     fus = measure(geometry, pose.motors, pose.lengths, mode="fused", covariance=cov)
     ref = np.linalg.norm(fuse(geometry, pose.motors, pose.lengths, cov).sensitivity[..., 3:], ord=2, axis=(-2, -1))
     assert np.max(np.abs(fus.gain - ref) / ref) <= 200 * np.finfo(float).eps
+
+
+def test_inv3_of_a_few_matrices_on_floats_is_numpys_to_the_bit(rng):
+    """kinematics.linalg.inv3 of up to _SCALAR_INV real matrices (Python floats) against the numpy
+    adjugate it replaces there, bit for bit: scales from 1e-8 to 1e8, one matrix or a few, singular
+    ones (numpy's inf/NaN) and NaN entries; complex input stays on numpy (complex-step safe)."""
+    from kinematics import linalg
+
+    def reference(m):
+        adj, det = linalg._cof(np.asarray(m))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return adj / det[..., None, None]
+
+    cases = []
+    for k in range(3000):
+        n = int(rng.integers(1, linalg._SCALAR_INV + 1))
+        m = rng.standard_normal((n, 3, 3) if k % 3 else (3, 3)) * 10.0 ** rng.uniform(-8, 8)
+        if k % 17 == 0:
+            m[..., 2, :] = 2.0 * m[..., 1, :]  # singular
+        if k % 29 == 0:
+            m[..., 0, 1] = np.nan
+        cases.append(m)
+    cases.append(np.zeros((2, 3, 3)))
+    for m in cases:
+        got = linalg.inv3(m)
+        assert got.shape == m.shape and got.dtype == np.float64
+        np.testing.assert_array_equal(got, reference(m))
+    z = rng.standard_normal((2, 3, 3)) + 1e-30j
+    assert np.iscomplexobj(linalg.inv3(z)) and np.allclose(linalg.inv3(z) @ z, np.eye(3))
