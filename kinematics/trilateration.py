@@ -18,6 +18,7 @@ operations in the same order, one pass over the data, prange over points), which
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -151,6 +152,43 @@ def _diagnose(p9, l3):
         f"for pivots {p9.reshape(3, 3).tolist()} m")
 
 
+#: points up to which :func:`trilaterate` runs :func:`_kernel_scalar` (numpy's per-call cost dominates)
+_SCALAR_POINTS = 8
+
+
+def _kernel_scalar(p, l, out, ok):
+    """:func:`_kernel` on Python floats, for a few points: the same IEEE operations in the same
+    order (so the same bits, tested), numpy's inf/NaN where it divides by zero or takes the root
+    of a negative number."""
+    for r, (row, lr) in enumerate(zip(p.tolist(), l.tolist())):
+        ax, ay, az, bx, by, bz, cx, cy, cz = row
+        ex, ey, ez = bx - ax, by - ay, bz - az
+        fx, fy, fz = cx - ax, cy - ay, cz - az
+        nx = ey * fz - ez * fy
+        ny = ez * fx - ex * fz
+        nz = ex * fy - ey * fx
+        ee = ex * ex + ey * ey + ez * ez
+        ff = fx * fx + fy * fy + fz * fz
+        ef = ex * fx + ey * fy + ez * fz
+        nn = ee * ff - ef * ef
+        la, lb, lc = lr
+        la2 = la * la
+        k1 = ((ee + la2) - lb * lb) * 0.5
+        k2 = ((ff + la2) - lc * lc) * 0.5
+        inv = 1.0 / nn if nn != 0.0 else math.copysign(math.inf, nn)
+        s = (k1 * ff - k2 * ef) * inv
+        t = (k2 * ee - k1 * ef) * inv
+        h = (la2 - (s * k1 + t * k2)) * inv
+        good = nn > ee * ff * COLLINEAR_TOLERANCE and h >= 0.0 and nz != 0.0
+        h = math.sqrt(h) if h >= 0.0 else (h if math.isnan(h) else math.nan)
+        sign = 1.0 if nz > 0.0 else (-1.0 if nz < 0.0 else (0.0 if nz == 0.0 else math.nan))
+        h = -(h * sign)
+        out[r, 0] = ((s * ex + ax) + t * fx) + h * nx
+        out[r, 1] = ((s * ey + ay) + t * fy) + h * ny
+        out[r, 2] = ((s * ez + az) + t * fz) + h * nz
+        ok[r] = good
+
+
 def trilaterate(pivots, lengths, *, strict: bool = True):
     """Probe tip from pivots and leg lengths, the root with the apex below the pivots.
 
@@ -199,6 +237,9 @@ def trilaterate(pivots, lengths, *, strict: bool = True):
             return out.reshape(batch + (3,))
         return out.reshape(batch + (3,)), ok.reshape(batch)
     starts = range(0, n, _CHUNK)
+    if 0 < n <= _SCALAR_POINTS:
+        starts = ()
+        _kernel_scalar(pf, lf, out, ok)
 
     def job(i):
         j = min(i + _CHUNK, n)

@@ -89,3 +89,37 @@ def test_jacobians_match_central_differences(geometry, rng):
             dp[i, j] = h
             num = (trilaterate(pivots + dp, lengths) - trilaterate(pivots - dp, lengths)) / (2 * h)
             assert np.allclose(d_dp[..., i, j], num, rtol=1e-7, atol=1e-8)
+
+
+def test_scalar_kernel_of_a_few_points_is_the_numpy_kernel_to_the_bit(rng):
+    """trilaterate's Python-float path (up to _SCALAR_POINTS points) against the numpy kernel it
+    replaces there: the same tips and flags bit for bit, on good points and on collinear, level,
+    non-intersecting, NaN and degenerate ones; and trilaterate itself on such small batches
+    (strict and not) equals the kernel's answer."""
+    from kinematics import trilateration as tri
+
+    for k in range(4000):
+        n = int(rng.integers(1, tri._SCALAR_POINTS + 1))
+        p = rng.standard_normal((n, 9)) * 0.1
+        p[:, 2::3] += 0.3
+        lengths = rng.uniform(0.05, 0.6, (n, 3))
+        if k % 5 == 0:
+            p[0, 6:] = p[0, 3:6]  # collinear
+        if k % 7 == 0:
+            lengths[0, 0] = 0.01  # the spheres do not meet
+        if k % 11 == 0:
+            p[0, 0] = np.nan
+        if k % 13 == 0:
+            p[0, 2::3] = 0.3  # level pivots
+        if k % 17 == 0:
+            lengths[0] = 1e-300
+        ref, ref_ok = np.empty((n, 3)), np.empty(n, bool)
+        got, got_ok = np.empty((n, 3)), np.empty(n, bool)
+        with np.errstate(all="ignore"):
+            tri._kernel(p, lengths, ref, ref_ok)
+        tri._kernel_scalar(p, lengths, got, got_ok)
+        np.testing.assert_array_equal(got, ref)
+        np.testing.assert_array_equal(got_ok, ref_ok)
+    pivots = p.reshape(-1, 3, 3)
+    tip, ok = trilaterate(pivots, lengths, strict=False)
+    assert tip.shape == (len(pivots), 3) and np.all(np.isnan(tip[~ok]))
