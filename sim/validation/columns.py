@@ -206,9 +206,13 @@ class ColumnCheck:
 
 
 def _injections(geometry: Geometry, delta: float, only=None):
-    """parameter -> (Perturbation, note): a physical change realising that one parameter (the
-    component parameters, whose seeded profiles cost a draw each, only those in ``only`` when given)."""
+    """parameter -> (Perturbation, note): a physical change realising that one parameter (only those
+    in ``only`` when given: a component's seeded profile costs a draw)."""
     out = {}
+
+    def want(name):
+        return only is None or name in only
+
     for c, axis in enumerate("xyz"):
         for i, leg in enumerate(LEGS):
             off = np.zeros(3)
@@ -217,9 +221,10 @@ def _injections(geometry: Geometry, delta: float, only=None):
             if axis == "z":  # along the motor path (z component 1): its height, as the models mean
                 off = delta * geometry.motor_direction[i]
                 where = "its motor path (z)"
-            out[f"{axis}_{leg}"] = (Perturbation.of(inject("es", leg, offset=off)),
-                                    f"spherical joint {leg} centre moved {delta * 1e6:g} um along {where}")
-    for leg in LEGS:
+            if want(f"{axis}_{leg}"):
+                out[f"{axis}_{leg}"] = (Perturbation.of(inject("es", leg, offset=off)),
+                                        f"spherical joint {leg} centre moved {delta * 1e6:g} um along {where}")
+    for leg in (leg for leg in LEGS if want(f"l_{leg}")):
         out[f"l_{leg}"] = (Perturbation.of(inject("ed", leg, bias=delta)),
                            f"laser {leg} bias {delta * 1e6:g} um")
     r_home = float(np.mean(laser_readings(geometry, home_pose(geometry).lengths)))
@@ -240,6 +245,8 @@ def _injections(geometry: Geometry, delta: float, only=None):
         for k in range(2):
             rot = np.zeros(2)
             rot[k] = delta / l_home
+            if not want(PARAMETER_NAMES[INDEX.rotation[i, k]]):
+                continue
             out[PARAMETER_NAMES[INDEX.rotation[i, k]]] = (
                 Perturbation.of(inject("etheta", leg, rotation=rot)),
                 f"leg {leg} turned about the apex by {rot[k] * 1e6:.3f} urad about its frame's {'xy'[k]} "
@@ -248,6 +255,8 @@ def _injections(geometry: Geometry, delta: float, only=None):
         for k in range(2):
             off = np.zeros(2)
             off[k] = delta
+            if not want(PARAMETER_NAMES[INDEX.bore[i, k]]):
+                continue
             out[PARAMETER_NAMES[INDEX.bore[i, k]]] = (
                 Perturbation.of(inject("eb", leg, offset=off)),
                 f"runner {leg}'s bore {delta * 1e6:g} um off the pivot along the leg frame's {'xy'[k]} "
@@ -264,7 +273,7 @@ def _injections(geometry: Geometry, delta: float, only=None):
                       "rotation)",
             "linearity": "laser {leg}'s linearity error (its seeded profile, rms {rms}, at the reading)"}
     for name in COMPONENT_NAMES:
-        if only is not None and name not in only:
+        if not want(name):
             continue
         source, i, c = component_parameter(name)
         comp = single_component(geometry, name, delta)
