@@ -233,7 +233,10 @@ def _reading_jacobian(state, maps=None, skip=frozenset()):
     maps = frame_maps(state) if maps is None else maps
     j, lm, dldq = _mech_and_lengths(state, maps, skip)
     mj = inv3(maps["M"]) @ j
-    return np.concatenate([mj, dldq - lm + maps["L_z"] @ mj], axis=-2)
+    lz_mj = maps["L_z"] @ mj
+    np.subtract(dldq, lm, out=lm)  # (dldq - lm) + L_z mj, in place: the same operations
+    lm += lz_mj
+    return np.concatenate([mj, lm], axis=-2)
 
 
 def _variance_skip(rm, columns=()) -> frozenset:

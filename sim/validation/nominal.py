@@ -111,12 +111,12 @@ def _residual_bound(geometry, est, use, residual, mode, weights):
     frame = mode in ("mechanism", "fused")
     cols = np.concatenate([INDEX.pivot.ravel(), INDEX.length, INDEX.bore.ravel() if frame else [INDEX.etheta]])
     tip, motors, pivots, lengths = est.tip[use], est.motors[use], est.pivots[use], est.lengths[use]
-    jac = np.empty((len(tip), N_PARAMETERS))  # (n, N) column norms
+    jac = np.zeros((len(tip), N_PARAMETERS))  # (n, N) column norms (those of cols; the others unread)
     for start in range(0, len(tip), _CHUNK):  # row by row the same: chunks that stay in the cache
         rows = slice(start, start + _CHUNK)
         state = NominalState(geometry, tip[rows], motors[rows], pivots[rows], lengths[rows])
         # only the columns read here are formed (the others zero; these the full Jacobian's to the bit)
-        jac[rows] = np.linalg.norm(jacobian(state, mode=mode, inputs=weights, columns=cols), axis=-2)
+        jac[rows, cols] = np.linalg.norm(jacobian(state, mode=mode, inputs=weights, columns=cols)[..., cols], axis=-2)
     per_r = jac[:, INDEX.pivot.ravel()].sum(-1) + jac[:, INDEX.length].sum(-1)
     if frame:
         per_r = per_r + jac[:, INDEX.bore.ravel()].sum(-1)
