@@ -87,7 +87,8 @@ class FusedEstimate:
                                         points with encoders, or the second pass)
     ok : (*S,) bool                     False where there is no estimate (non-strict calls)
 
-    With ``fuse(..., statistics=False)`` the covariances, sensitivity, residual and chi2 are None.
+    With ``fuse(..., statistics=False)`` the covariances, sensitivity, residual and chi2 are None
+    (with names, those not named).
     """
 
     tip: np.ndarray
@@ -194,7 +195,7 @@ def _ambiguity_threshold(dof):
 
 
 def fuse(geometry: Geometry, encoders, lengths, covariance, *, use=None, initial=None, leg_angles=None,
-         path_offsets=None, strict: bool = True, statistics: bool = True) -> FusedEstimate:
+         path_offsets=None, strict: bool = True, statistics=True) -> FusedEstimate:
     """The fused estimate from encoders and leg lengths (module docstring).
 
     Parameters
@@ -212,14 +213,16 @@ def fuse(geometry: Geometry, encoders, lengths, covariance, *, use=None, initial
     strict : bool
         True: raise :class:`Unobservable` (or :class:`SingularConfiguration` where the
         iteration fails); False: ``ok`` False and NaN there.
-    statistics : bool
+    statistics : bool, or a collection of the names of :data:`STATISTICS`
         False: only tip, motors, pivots, lengths, ok (the covariances, sensitivity, residual
-        and chi2 are None), for Monte Carlo loops.
+        and chi2 are None), for Monte Carlo loops; names: only those (the others None; each
+        the same as with True).
 
     Returns
     -------
     FusedEstimate
     """
+    _wanted_statistics(statistics)  # bad names: before any work
     enc = _points(encoders, "encoders", 3, True)
     lns = _points(lengths, "lengths", 3, True)
     beta = np.asarray(geometry.leg_angles if leg_angles is None else leg_angles)
@@ -398,6 +401,22 @@ def _candidates(geometry, home, s, c, y, enc, lns, used, beta, offs, weights, z,
                                    "(e.g. the mirror z_j -> 2 z_r - z_j of Eq 5): pass `initial`")
 
 
+#: the statistics of a :class:`FusedEstimate` (``fuse(..., statistics=...)``)
+STATISTICS = ("covariance", "motor_covariance", "sensitivity", "residual", "residual_covariance", "chi2")
+
+
+def _wanted_statistics(statistics) -> frozenset:
+    """The names of :data:`STATISTICS` that ``fuse(..., statistics=)`` asks for."""
+    if statistics is True or statistics is False:
+        return frozenset(STATISTICS) if statistics else frozenset()
+    if isinstance(statistics, str):
+        statistics = (statistics,)
+    want = frozenset(statistics)
+    if not want <= set(STATISTICS):
+        raise InvalidReadings(f"statistics must be a bool or names among {STATISTICS}, got {sorted(want)}")
+    return want
+
+
 def _finish(home, s, c, y, w, cov_y, z, used, ok, reason, cplx, statistics):
     """Observability, the tip and (``statistics``) the covariances; ``ok``/``reason`` updated."""
     n = len(z)
@@ -421,25 +440,29 @@ def _finish(home, s, c, y, w, cov_y, z, used, ok, reason, cplx, statistics):
         reason[ok & ~ok_t] = "no apex below the pivots at the estimate"
         ok &= ok_t
     out = dict(tip=tip, motors=z, pivots=p, lengths=l)
-    stats_out = dict.fromkeys(("covariance", "motor_covariance", "sensitivity", "residual",
-                               "residual_covariance", "chi2"))
-    if statistics:
+    stats_out = dict.fromkeys(STATISTICS)
+    want = _wanted_statistics(statistics)
+    if want:
         d_dl, d_dp = trilateration_jacobians(np.real(tip), np.real(p), np.real(l))
         m = np.einsum("nkij,ij->nki", d_dp, s) + np.einsum("nij,njk->nik", d_dl, lzr)
         ninv = inv3(nmat)
         mn = np.einsum("nij,njk->nik", m, ninv)
         e = np.where(used, np.real(y - np.concatenate([z, l], axis=-1)), 0.0)
-        h = np.concatenate([np.broadcast_to(np.eye(3), lzr.shape), lzr], axis=-2)
-        m2 = used[:, :, None] & used[:, None, :]
-        with np.errstate(invalid="ignore"):
-            res_cov = np.where(m2, cov_y - np.einsum("nij,njk,nlk->nil", h, ninv, h), 0.0)
-        stats_out = dict(covariance=np.einsum("nij,nkj->nik", mn, m), motor_covariance=ninv,
-                         sensitivity=np.einsum("nij,njk->nik", mn, htw), residual=np.where(used, e, np.nan),
-                         residual_covariance=res_cov, chi2=np.einsum("ni,nij,nj->n", e, w, e))
+        stats_out = {}
+        if "residual_covariance" in want:
+            h = np.concatenate([np.broadcast_to(np.eye(3), lzr.shape), lzr], axis=-2)
+            m2 = used[:, :, None] & used[:, None, :]
+            with np.errstate(invalid="ignore"):
+                stats_out["residual_covariance"] = np.where(m2, cov_y - np.einsum("nij,njk,nlk->nil", h, ninv, h),
+                                                            0.0)
+        make = {"covariance": lambda: np.einsum("nij,nkj->nik", mn, m), "motor_covariance": lambda: ninv,
+                "sensitivity": lambda: np.einsum("nij,njk->nik", mn, htw),
+                "residual": lambda: np.where(used, e, np.nan), "chi2": lambda: np.einsum("ni,nij,nj->n", e, w, e)}
+        stats_out.update({k: make[k]() for k in STATISTICS if k in want and k in make})
         out.update(stats_out)
     for k, v in out.items():
         if not np.all(ok):
             out[k] = np.where(ok.reshape((n,) + (1,) * (v.ndim - 1)), v, np.nan)
-    for k in stats_out:
+    for k in STATISTICS:
         out.setdefault(k, None)
     return out

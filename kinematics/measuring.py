@@ -183,7 +183,7 @@ def _measure_frame(geometry, encoders, lengths, mode, leg_angles, covariance, st
     if mode == "fused":
         if covariance is None:
             raise InvalidReadings("the fused mode needs the readings' covariance (covariance=...)")
-        est = fuse(geometry, enc, l, covariance, leg_angles=leg_angles, strict=strict)
+        est = fuse(geometry, enc, l, covariance, leg_angles=leg_angles, strict=strict, statistics=("sensitivity",))
         with np.errstate(invalid="ignore"):
             gain = _gain(np.nan_to_num(est.sensitivity[..., 3:]))
         return Measurement(tip=est.tip, pivots=est.pivots, lengths=est.lengths, motors=est.motors,

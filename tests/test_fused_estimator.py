@@ -183,3 +183,27 @@ def test_fused_measure_needs_a_covariance(geometry):
         measure(geometry, home.motors, home.lengths, mode="fused")
     assert READINGS == ("z_a", "z_b", "z_c", "l_a", "l_b", "l_c")
     assert issubclass(SingularConfiguration, TetracmmError)
+
+
+def test_named_statistics_are_those_of_all_to_the_bit(geometry, poses, rng):
+    """fuse(..., statistics=names) forms only those (the others None), each bit for bit as with
+    statistics=True (noisy readings, a missing reading and an unobservable point mixed in); an
+    unknown name is bad input, raised before any work."""
+    from kinematics.fusion import STATISTICS
+
+    enc = poses.motors[:200] + rng.normal(0, 1e-6, (200, 3))
+    lns = poses.lengths[:200] + rng.normal(0, 1e-5, (200, 3))
+    enc[3, 1] = np.nan
+    enc[7] = np.nan  # no encoder: not ok
+    full = fuse(geometry, enc, lns, COV, strict=False)
+    for names in (("sensitivity",), ("chi2", "residual"), ("residual_covariance",), STATISTICS, ()):
+        part = fuse(geometry, enc, lns, COV, strict=False, statistics=names)
+        for k in STATISTICS:
+            if k in names:
+                np.testing.assert_array_equal(getattr(part, k), getattr(full, k))
+            else:
+                assert getattr(part, k) is None
+        np.testing.assert_array_equal(part.tip, full.tip)
+    assert fuse(geometry, enc, lns, COV, strict=False, statistics="chi2").sensitivity is None
+    with pytest.raises(InvalidReadings, match="statistics"):
+        fuse(geometry, enc, lns, COV, statistics=("sensitivity", "gain"))
