@@ -30,6 +30,7 @@ import numpy as np
 
 from .exceptions import InputError, NoIntersection
 from .geometry import LEGS, Geometry, pair_index
+from .linalg import norm2_3
 from .trilateration import trilaterate, trilateration_jacobians
 
 __all__ = ["MODES", "PAPER_GAIN_LIMIT", "Measurement", "measure", "pivot_heights", "lengths_from_lasers",
@@ -182,7 +183,7 @@ def _measure_frame(geometry, encoders, lengths, mode, leg_angles, covariance, st
     if mode == "fused":
         if covariance is None:
             raise InvalidReadings("the fused mode needs the readings' covariance (covariance=...)")
-        est = fuse(geometry, enc, l, covariance, leg_angles=leg_angles, strict=strict)
+        est = fuse(geometry, enc, l, covariance, leg_angles=leg_angles, strict=strict, statistics=("sensitivity",))
         with np.errstate(invalid="ignore"):
             gain = _gain(np.nan_to_num(est.sensitivity[..., 3:]))
         return Measurement(tip=est.tip, pivots=est.pivots, lengths=est.lengths, motors=est.motors,
@@ -196,7 +197,7 @@ def _measure_frame(geometry, encoders, lengths, mode, leg_angles, covariance, st
 
 
 def _gain(d_tip_dl):
-    return np.linalg.norm(d_tip_dl, ord=2, axis=(-2, -1))
+    return norm2_3(d_tip_dl)  # the SVD's 2-norm in closed form (kinematics.linalg)
 
 
 def measure(geometry: Geometry, encoders, lengths, *, mode: str = "encoder", reference="b",

@@ -205,9 +205,14 @@ class ColumnCheck:
         return dataclasses.asdict(self)
 
 
-def _injections(geometry: Geometry, delta: float):
-    """parameter -> (Perturbation, note): a physical change realising that one parameter."""
+def _injections(geometry: Geometry, delta: float, only=None):
+    """parameter -> (Perturbation, note): a physical change realising that one parameter (only those
+    in ``only`` when given: a component's seeded profile costs a draw)."""
     out = {}
+
+    def want(name):
+        return only is None or name in only
+
     for c, axis in enumerate("xyz"):
         for i, leg in enumerate(LEGS):
             off = np.zeros(3)
@@ -216,9 +221,10 @@ def _injections(geometry: Geometry, delta: float):
             if axis == "z":  # along the motor path (z component 1): its height, as the models mean
                 off = delta * geometry.motor_direction[i]
                 where = "its motor path (z)"
-            out[f"{axis}_{leg}"] = (Perturbation.of(inject("es", leg, offset=off)),
-                                    f"spherical joint {leg} centre moved {delta * 1e6:g} um along {where}")
-    for leg in LEGS:
+            if want(f"{axis}_{leg}"):
+                out[f"{axis}_{leg}"] = (Perturbation.of(inject("es", leg, offset=off)),
+                                        f"spherical joint {leg} centre moved {delta * 1e6:g} um along {where}")
+    for leg in (leg for leg in LEGS if want(f"l_{leg}")):
         out[f"l_{leg}"] = (Perturbation.of(inject("ed", leg, bias=delta)),
                            f"laser {leg} bias {delta * 1e6:g} um")
     r_home = float(np.mean(laser_readings(geometry, home_pose(geometry).lengths)))
@@ -239,6 +245,8 @@ def _injections(geometry: Geometry, delta: float):
         for k in range(2):
             rot = np.zeros(2)
             rot[k] = delta / l_home
+            if not want(PARAMETER_NAMES[INDEX.rotation[i, k]]):
+                continue
             out[PARAMETER_NAMES[INDEX.rotation[i, k]]] = (
                 Perturbation.of(inject("etheta", leg, rotation=rot)),
                 f"leg {leg} turned about the apex by {rot[k] * 1e6:.3f} urad about its frame's {'xy'[k]} "
@@ -247,6 +255,8 @@ def _injections(geometry: Geometry, delta: float):
         for k in range(2):
             off = np.zeros(2)
             off[k] = delta
+            if not want(PARAMETER_NAMES[INDEX.bore[i, k]]):
+                continue
             out[PARAMETER_NAMES[INDEX.bore[i, k]]] = (
                 Perturbation.of(inject("eb", leg, offset=off)),
                 f"runner {leg}'s bore {delta * 1e6:g} um off the pivot along the leg frame's {'xy'[k]} "
@@ -263,6 +273,8 @@ def _injections(geometry: Geometry, delta: float):
                       "rotation)",
             "linearity": "laser {leg}'s linearity error (its seeded profile, rms {rms}, at the reading)"}
     for name in COMPONENT_NAMES:
+        if not want(name):
+            continue
         source, i, c = component_parameter(name)
         comp = single_component(geometry, name, delta)
         axis = {"straightness": ("e_r", "e_t"), "pitch_yaw": ("pitch", "yaw"), "runout": "xyz",
@@ -306,7 +318,7 @@ def column_task(name: str, geometry: Geometry, motors, delta: float, jac: dict, 
     m^2 the fused mode's weights, as in its Jacobian). Returns the
     parameter's ``worst``, ``zero``, ``ok``, ``gap`` and (bore offsets in encoder mode, zero to
     first order) ``second`` / ``second_bound`` per mode, and its ``note``."""
-    pert, note = _injections(geometry, delta)[name]
+    pert, note = _injections(geometry, delta, only=(name,))[name]
     if pert is None:
         pert = _etheta_perturbation(geometry, motors, delta / geometry.home_leg_length)
     field = _thermal_field(name)
