@@ -356,3 +356,13 @@ def test_column_injection_alone_is_the_one_of_all(geometry):
             m = np.linspace(-0.05, 0.05, 7)[:, None] * np.ones(3)
             for a, b in zip(c1.guide(m), c2.guide(m)):
                 np.testing.assert_array_equal(a, b)
+
+
+def test_the_checks_chi2_quantile_is_scipy_stats_to_the_bit():
+    from scipy import stats
+
+    from sim.validation._scipy import chi2_ppf
+
+    for dof in (1, 3, 90, 499, 999):
+        q = np.array([0.0025, 0.005, 0.5, 0.995, 0.9975])
+        assert np.array_equal(chi2_ppf(q, dof), stats.chi2.ppf(q, dof))

@@ -69,7 +69,7 @@ from .. import (COMPONENT_SOURCES, SOURCES, Perturbation, SimInputError, chunks,
                 task_seeds)
 from ..engine import template
 from .elastic import tubes_changed
-from ._scipy import stats as _stats
+from ._scipy import chi2_ppf
 
 __all__ = ["EnsembleCheck", "ModelAgreement", "ensemble_check", "ensemble_errors", "machine_errors", "PendingErrors",
            "ratio_interval", "fused_weights", "machine_temperature",
@@ -90,8 +90,8 @@ def ratio_interval(ratio, machines: int, confidence: float):
     Returns (..., 2)."""
     a = 1.0 - confidence
     dof = machines - 1
-    lo = np.sqrt(_stats().chi2.ppf(1 - a / 2, dof) / dof)
-    hi = np.sqrt(_stats().chi2.ppf(a / 2, dof) / dof)
+    lo = np.sqrt(chi2_ppf(1 - a / 2, dof) / dof)
+    hi = np.sqrt(chi2_ppf(a / 2, dof) / dof)
     r = np.asarray(ratio, float)
     return np.stack([r / lo, r / hi], axis=-1)
 

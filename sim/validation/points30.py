@@ -30,7 +30,7 @@ from errors import error_budget, joint_covariance, reading_covariance
 from kinematics import Geometry, forward, inverse, lengths_from_lasers, measure
 
 from .. import MasterCMM, Perturbation, VirtualMachine, independent_seeds
-from ._scipy import stats as _stats
+from ._scipy import chi2_ppf
 
 __all__ = ["Points30", "points30_experiment", "normalised_chi2", "POINTS30_CONFIDENCE"]
 
@@ -49,7 +49,7 @@ def normalised_chi2(diff, covariance, confidence: float = POINTS30_CONFIDENCE):
     factor = linalg.cho_factor(np.asarray(covariance, dtype=float), lower=True)
     chi2 = float(d @ linalg.cho_solve(factor, d))
     a = 1.0 - confidence
-    interval = _stats().chi2.ppf([a / 2, 1 - a / 2], d.size)
+    interval = chi2_ppf(np.array([a / 2, 1 - a / 2]), d.size)
     return chi2, d.size, interval
 
 
