@@ -132,10 +132,12 @@ class _Part:
 
 
 def _import_recording_modules() -> None:
-    """Load what writing the recording needs (rerun, and pyarrow for its blueprint: ~0.8 s)."""
+    """Load what writing the recording needs (rerun, pyarrow for its blueprint, trimesh for the
+    machine's meshes: ~1.5 s)."""
     import pyarrow  # noqa: F401
     import rerun  # noqa: F401
     import rerun.blueprint  # noqa: F401
+    import trimesh  # noqa: F401
 
 
 def _workspace_points30_and_figures(g, points, seed, mc_trials, out, mode="encoder"):
