@@ -9,7 +9,7 @@ import numpy as np
 from . import jit
 from .exceptions import InputError
 
-__all__ = ["det3", "inv3", "solve3", "eigvalsh3", "norm2_3", "DEGENERATE"]
+__all__ = ["det3", "inv3", "solve3", "eigvalsh3", "DEGENERATE"]
 
 #: 1 - |r| (module docstring of :func:`eigvalsh3`) below which LAPACK takes over
 DEGENERATE = 1e-5
@@ -114,64 +114,6 @@ def eigvalsh3(m) -> np.ndarray:
     if np.any(redo):
         w[redo] = np.linalg.eigvalsh(flat[redo])
     return w.reshape(batch + (3,))
-
-
-#: the range of a matrix's largest entry in which ``A^T A`` neither overflows nor underflows:
-#: :func:`norm2_3` asks LAPACK's SVD outside it (and for non-finite matrices)
-_NORM2_RANGE = (1e-140, 1e140)
-#: batches below which :func:`norm2_3` is the SVD (cheaper there than the closed form's passes)
-_NORM2_SMALL = 32
-
-
-def norm2_3(m) -> np.ndarray:
-    """Spectral norm (largest singular value) of (..., 3, 3) real matrices, as
-    ``numpy.linalg.norm(m, ord=2, axis=(-2, -1))`` but in closed form: the square root of the
-    largest eigenvalue of ``A^T A`` by :func:`eigvalsh3`'s trigonometric method and its deflation
-    (always the numpy path: the same bits whatever numba does), LAPACK's ``eigvalsh`` for the
-    matrices it flags. Relative error: the eigenvalue's, about eps / sqrt(1 - |r|) (at most
-    eps / sqrt(:data:`DEGENERATE`), 316 eps, where the two largest singular values nearly meet;
-    a few eps otherwise), halved by the root, plus the rounding of ``A^T A``: tested against the
-    SVD. Zero matrices: 0; non-finite ones: NaN; those whose largest entry is outside
-    :data:`_NORM2_RANGE`, and batches of fewer than :data:`_NORM2_SMALL` matrices: the SVD."""
-    a = np.asarray(m, dtype=float)
-    if a.shape[-2:] != (3, 3):
-        raise InputError(f"matrices must have shape (..., 3, 3), got {a.shape}")
-    batch = a.shape[:-2]
-    flat = a.reshape(-1, 3, 3)
-    if len(flat) == 0:
-        return np.zeros(batch)
-    if len(flat) < _NORM2_SMALL:
-        return np.linalg.norm(a, ord=2, axis=(-2, -1)) if np.all(np.isfinite(a)) else _norm2_rows(flat, batch)
-    out = np.empty(len(flat))
-    top = np.max(np.abs(flat), axis=(-2, -1))
-    big = ~(((top >= _NORM2_RANGE[0]) & (top <= _NORM2_RANGE[1])) | (top == 0.0))  # NaN, inf, huge, tiny
-    good = ~big
-    if np.any(good):
-        f = flat if not np.any(big) else flat[good]
-        c0, c1, c2 = f[:, :, 0], f[:, :, 1], f[:, :, 2]  # columns: (A^T A)_ij = c_i . c_j
-        b = np.empty((len(f), 3, 3))
-        b[:, 0, 0] = np.sum(c0 * c0, -1)
-        b[:, 1, 1] = np.sum(c1 * c1, -1)
-        b[:, 2, 2] = np.sum(c2 * c2, -1)
-        b[:, 1, 0] = b[:, 0, 1] = np.sum(c0 * c1, -1)
-        b[:, 2, 0] = b[:, 0, 2] = np.sum(c0 * c2, -1)
-        b[:, 2, 1] = b[:, 1, 2] = np.sum(c1 * c2, -1)
-        w, close = _eigvalsh3_numpy(b)
-        if np.any(close):
-            w[close] = np.linalg.eigvalsh(b[close])
-        out[good] = np.sqrt(np.maximum(w[:, 2], 0.0))
-    if np.any(big):
-        out[big] = _norm2_rows(flat[big], (int(np.sum(big)),))
-    return out.reshape(batch)
-
-
-def _norm2_rows(flat, batch):
-    """The SVD's 2-norm of (n, 3, 3) matrices, NaN for the non-finite ones, shaped ``batch``."""
-    fin = np.all(np.isfinite(flat), axis=(-2, -1))
-    out = np.full(len(flat), np.nan)
-    if np.any(fin):
-        out[fin] = np.linalg.norm(flat[fin], ord=2, axis=(-2, -1))
-    return out.reshape(batch)
 
 
 def _eigvalsh3_numpy(a):

@@ -30,7 +30,6 @@ import numpy as np
 
 from .exceptions import InputError, NoIntersection
 from .geometry import LEGS, Geometry, pair_index
-from .linalg import norm2_3
 from .trilateration import trilaterate, trilateration_jacobians
 
 __all__ = ["MODES", "PAPER_GAIN_LIMIT", "Measurement", "measure", "pivot_heights", "lengths_from_lasers",
@@ -197,7 +196,7 @@ def _measure_frame(geometry, encoders, lengths, mode, leg_angles, covariance, st
 
 
 def _gain(d_tip_dl):
-    return norm2_3(d_tip_dl)  # the SVD's 2-norm in closed form (kinematics.linalg)
+    return np.linalg.norm(d_tip_dl, ord=2, axis=(-2, -1))
 
 
 def measure(geometry: Geometry, encoders, lengths, *, mode: str = "encoder", reference="b",

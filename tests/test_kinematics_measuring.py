@@ -67,56 +67,20 @@ def test_bad_input_raises(geometry):
     assert m.ok.tolist() == [False, True] and np.isnan(m.tip[0]).all()
 
 
-def test_spectral_norm_closed_form_equals_the_svd(geometry, rng):
-    """kinematics.linalg.norm2_3 (the gain's 2-norm) against LAPACK's SVD: random matrices, the
-    gains of every mode on random configurations, and matrices with coincident, vanishing or
-    widely spread singular values (deflation and the LAPACK fallback), to a few eps (random) and to
-    its bound, eps / (2 sqrt(DEGENERATE)) + 2 eps < 200 eps, everywhere; zero matrices 0, tiny and huge
-    ones through the SVD, NaN ones NaN."""
-    from kinematics.linalg import norm2_3
-
-    a = rng.standard_normal((5000, 3, 3)) * rng.uniform(1e-3, 1e3, (5000, 1, 1))
-    q = np.linalg.qr(rng.standard_normal((300, 3, 3)))[0]
-    special = [(q * np.array(s, float)) @ np.swapaxes(q[::-1], -1, -2)
-               for s in ([1, 1, 1], [2, 2, 1], [3, 1, 1], [2, 0, 0], [2, 1, 0], [1e8, 1, 1e-8], [1, 1 + 1e-9, 0.5])]
-    pose = forward(geometry, random_motors(geometry, rng, 500))
-    gains = []
-    for mode in ("encoder", "paper"):
-        m = measure(geometry, pose.motors, pose.lengths, mode=mode, strict=False)
-        gains.append(m.gain[np.isfinite(m.gain)])
-    eps = np.finfo(float).eps
-    ref = np.linalg.norm(a, ord=2, axis=(-2, -1))
-    assert np.max(np.abs(norm2_3(a) - ref) / ref) <= 16 * eps
-    for x in special:
-        ref = np.linalg.norm(x, ord=2, axis=(-2, -1))
-        assert np.max(np.abs(norm2_3(x) - ref) / ref) <= 200 * eps
-    assert np.all(gains[0] > 1) and np.all(gains[1] >= gains[0].min())
-    mixed = np.concatenate([a[:40], np.stack([np.diag([1e-200, 1e-201, 0.0]), np.full((3, 3), 1e200),
-                                              np.zeros((3, 3)), np.full((3, 3), np.nan)])])
-    got = norm2_3(mixed)
-    np.testing.assert_allclose(got[:42], np.linalg.norm(mixed[:42], ord=2, axis=(-2, -1)), rtol=16 * eps, atol=0)
-    assert got[40] == 1e-200 and got[42] == 0 and np.isnan(got[43])
-    few = a[:5]  # small batches: the SVD itself
-    np.testing.assert_array_equal(norm2_3(few), np.linalg.norm(few, ord=2, axis=(-2, -1)))
-    assert norm2_3(np.zeros((0, 3, 3))).shape == (0,) and norm2_3(np.eye(3)).shape == ()
-    assert np.isnan(norm2_3(np.full((3, 3), np.nan)))
-
-
 def test_gain_is_the_spectral_norm_of_d_tip_d_lengths(geometry, rng):
-    """measure's gain against the SVD 2-norm of d tip / d lengths, encoder mode (trilateration's
-    Jacobian) and fused (its sensitivity to the lengths), to the closed form's bound (< 200 eps)."""
+    """measure's gain is the SVD 2-norm of d tip / d lengths, encoder mode (trilateration's
+    Jacobian) and fused (its sensitivity to the lengths), to the bit."""
     from errors import InputModel, reading_model
     from kinematics import fuse, trilateration_jacobians
 
     pose = forward(geometry, random_motors(geometry, rng, 300))
     enc = measure(geometry, pose.motors, pose.lengths, mode="encoder")
     d_dl, _ = trilateration_jacobians(enc.tip, enc.pivots, enc.lengths)
-    ref = np.linalg.norm(d_dl, ord=2, axis=(-2, -1))
-    assert np.max(np.abs(enc.gain - ref) / ref) <= 200 * np.finfo(float).eps
+    np.testing.assert_array_equal(enc.gain, np.linalg.norm(d_dl, ord=2, axis=(-2, -1)))
     cov = reading_model(InputModel.from_table(geometry, "actual")).weights(geometry)
     fus = measure(geometry, pose.motors, pose.lengths, mode="fused", covariance=cov)
     ref = np.linalg.norm(fuse(geometry, pose.motors, pose.lengths, cov).sensitivity[..., 3:], ord=2, axis=(-2, -1))
-    assert np.max(np.abs(fus.gain - ref) / ref) <= 200 * np.finfo(float).eps
+    np.testing.assert_array_equal(fus.gain, ref)
 
 
 def test_inv3_of_a_few_matrices_on_floats_is_numpys_to_the_bit(rng):
