@@ -46,7 +46,7 @@ import itertools
 
 import numpy as np
 
-from .exceptions import InvalidReadings, SingularConfiguration, Unobservable
+from .exceptions import InputError, InvalidReadings, SingularConfiguration, Unobservable
 from .frame import frame_model
 from .geometry import Geometry
 from .linalg import inv3, solve3
@@ -407,13 +407,16 @@ STATISTICS = ("covariance", "motor_covariance", "sensitivity", "residual", "resi
 
 def _wanted_statistics(statistics) -> frozenset:
     """The names of :data:`STATISTICS` that ``fuse(..., statistics=)`` asks for."""
-    if statistics is True or statistics is False:
-        return frozenset(STATISTICS) if statistics else frozenset()
+    if statistics is None or isinstance(statistics, (bool, np.bool_, int, np.integer)):
+        return frozenset(STATISTICS) if statistics else frozenset()  # a truth value, as before names
     if isinstance(statistics, str):
         statistics = (statistics,)
-    want = frozenset(statistics)
+    try:
+        want = frozenset(statistics)
+    except TypeError:
+        raise InputError(f"statistics must be a bool or names among {STATISTICS}, got {statistics!r}") from None
     if not want <= set(STATISTICS):
-        raise InvalidReadings(f"statistics must be a bool or names among {STATISTICS}, got {sorted(want)}")
+        raise InputError(f"statistics must be a bool or names among {STATISTICS}, got {sorted(map(str, want))}")
     return want
 
 

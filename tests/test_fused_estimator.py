@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from kinematics import (READINGS, InvalidReadings, SingularConfiguration, TetracmmError, Unobservable,
+from kinematics import (READINGS, InputError, InvalidReadings, SingularConfiguration, TetracmmError, Unobservable,
                         forward, frame_tip, fuse, home_pose, measure, random_configurations)
 
 # encoders 1 um, lasers 10 um, correlated a little: a generic reading covariance
@@ -205,5 +205,10 @@ def test_named_statistics_are_those_of_all_to_the_bit(geometry, poses, rng):
                 assert getattr(part, k) is None
         np.testing.assert_array_equal(part.tip, full.tip)
     assert fuse(geometry, enc, lns, COV, strict=False, statistics="chi2").sensitivity is None
-    with pytest.raises(InvalidReadings, match="statistics"):
+    with pytest.raises(InputError, match="statistics"):
         fuse(geometry, enc, lns, COV, statistics=("sensitivity", "gain"))
+    with pytest.raises(InputError, match="statistics"):
+        fuse(geometry, enc, lns, COV, statistics=2.5)  # neither a truth value nor names
+    for truth, expect in ((np.True_, True), (1, True), (0, False), (None, False)):  # truth values, as before
+        got = fuse(geometry, enc, lns, COV, strict=False, statistics=truth)
+        assert (got.chi2 is not None) == expect
