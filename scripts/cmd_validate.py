@@ -133,7 +133,12 @@ class _Part:
 
 def _import_recording_modules() -> None:
     """Load what writing the recording needs (rerun, pyarrow for its blueprint, trimesh for the
-    machine's meshes: ~1.5 s)."""
+    machine's meshes: ~1.5 s). scipy.special first: the main thread's first scipy import (the
+    checks' chi-square intervals) is that module, and trimesh imports a good part of scipy; with
+    scipy.special loaded here first, the main thread at most waits for that one module's lock
+    while holding none (two threads each holding one scipy module and waiting for the other's
+    could deadlock)."""
+    import scipy.special  # noqa: F401
     import pyarrow  # noqa: F401
     import rerun  # noqa: F401
     import rerun.blueprint  # noqa: F401

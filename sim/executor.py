@@ -83,7 +83,11 @@ def _noop():
     return os.getpid()
 
 
-PRELOAD = ("sim", "sim.validation", "sim.calibration", "sim.metrology", "sim.design")
+#: imported on every Dask worker (and by a fork server) before any task: the packages import
+#: scipy's modules where they first use them, and a Dask worker's first imports may run on two
+#: threads at once
+PRELOAD = ("sim", "sim.validation", "sim.calibration", "sim.metrology", "sim.design",
+           "scipy.special", "scipy.linalg", "scipy.optimize")
 
 
 def _preload(modules) -> list:

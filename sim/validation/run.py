@@ -317,13 +317,20 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
         en = reduced_en_coverage(geometry, machines=en_machines, seed=seed, nominal_trials=mc_trials,
                                  executor=executor, progress=stage("E_n coverage"), wait=False) if en_machines else None
         # the column check's own Jacobians on a thread: its tasks join the queue now, not after the
-        # ensembles' AM and MC below (the workers never wait for this process)
-        with ThreadPoolExecutor(1) as here:
-            columns_f = here.submit(column_check, geometry, tips, executor=executor, progress=stage("column check"))
+        # ensembles' AM and MC below (the workers never wait for this process). Its progress is
+        # shown when it is done (two bars drawn from two threads would garble the line); on an
+        # interrupt this thread does not wait for it.
+        here = ThreadPoolExecutor(1)
+        try:
+            columns_f = here.submit(column_check, geometry, tips, executor=executor)
             thermal, bounds = _here(geometry, tips, values, sources)  # while the workers run the tasks
             ensembles = sum((checks(t, pending[t]) for t in values), ())
             elastic_ens = sum((elastic_checks(t, pending_el[t]) for t in pending_el), ())
             columns = columns_f.result()
+        finally:
+            here.shutdown(wait=False, cancel_futures=True)
+        if progress is not None:
+            progress("column check", 1, 1)
         nominal = nominal_f.result()  # its machine is None: the log rebuilds the nominal machine
         p30 = tuple(f.result() for f in p30_f)
         elastic = elastic_f.result()
