@@ -104,8 +104,16 @@ def test_a_function_named_as_its_submodule_keeps_the_name_whichever_loads_first(
     assert out.stdout.split() == ["True", "True", "True", "module"]
 
 
-def test_a_name_listed_twice_is_refused():
+def test_a_name_listed_twice_is_refused(monkeypatch):
+    import types
+
+    from kinematics import TetracmmError
     from kinematics._lazy import lazy_package
 
-    with pytest.raises(ValueError, match="listed for both"):
-        lazy_package("kinematics", {"a": ("x",), "b": ("x",)})
+    probe = types.ModuleType("_lazy_probe")  # a throwaway package: the real ones stay as they are
+    monkeypatch.setitem(sys.modules, "_lazy_probe", probe)
+    with pytest.raises(TetracmmError, match="listed for both"):
+        lazy_package("_lazy_probe", {"a": ("x",), "b": ("x",)})
+    assert type(probe) is types.ModuleType  # refused before the package was made lazy
+    lazy_package("_lazy_probe", {"a": ("x",), "b": ("y",)})
+    assert probe._lazy_exports == {"x": "a", "y": "b"} and {"x", "y"} <= set(dir(probe))
