@@ -27,6 +27,7 @@ from .mjcf import MACHINE_XML, ModelSettings, machine_xml, meshes, rotation_to_q
 from .perturb import Perturbation
 
 __all__ = ["QuasiStatic", "VirtualMachine", "apply_settings", "machine_spec", "frame_variant", "quasi_static",
+           "check_readings",
            "measure_perturbed",
            "INTEGRATORS"]
 
@@ -375,16 +376,24 @@ class VirtualMachine:
         return result
 
 
+def check_readings(layout, motors, raw) -> np.ndarray:
+    """The laser readings (n, 3) of the engine's raw arrays (``Engine.measure``), after the
+    check every quasi-static configuration passes (:func:`quasi_static`): raises
+    :class:`SimError` where a laser beam missed its reflector (a negative reading)."""
+    las = raw["sensordata"][:, layout.las]
+    bad = np.flatnonzero(np.any(las < 0, axis=1))
+    if bad.size:
+        k = int(bad[0])
+        raise SimError(f"a laser beam missed its reflector at motors {np.asarray(motors)[k].tolist()} m "
+                       f"(readings {las[k].tolist()})")
+    return las
+
+
 def quasi_static(layout, motors, raw) -> QuasiStatic:
     """A :class:`QuasiStatic` from the engine's raw arrays (``Engine.measure``); raises
     :class:`SimError` where a laser beam missed its reflector."""
     s = raw["sensordata"]
-    las = s[:, layout.las]
-    bad = np.flatnonzero(np.any(las < 0, axis=1))
-    if bad.size:
-        k = int(bad[0])
-        raise SimError(f"a laser beam missed its reflector at motors {motors[k].tolist()} m "
-                       f"(readings {las[k].tolist()})")
+    las = check_readings(layout, motors, raw)
     balls = {name: raw["balls"][:, j] for j, name in enumerate(layout.balls)}
     return QuasiStatic(motors=motors, encoders=s[:, layout.enc] / layout.scale, lasers=las,
                        tip_true=s[:, layout.tip_sensor:layout.tip_sensor + 3], pivots_true=raw["pivots"],

@@ -49,7 +49,7 @@ from kinematics import DISTRIBUTIONS, MODES, Geometry, draw_errors, inverse, len
 
 from .artefacts import scene_spec
 from .exceptions import SimError
-from .machine import VirtualMachine
+from .machine import VirtualMachine, check_readings
 from .perturb import Perturbation, inject
 from .seeding import independent_seeds
 
@@ -430,6 +430,10 @@ class Prober:
             geoms = np.array([self._geoms[t] for t in targets])
         raw, _, _ = vm.engine.measure(prep, rng=vm.rng, random=random, sides=sides,
                                       distance=None if random else (self._probe, geoms))
+        try:  # every evaluation of the reference is a vm.measure, whose quasi_static checks its readings
+            check_readings(vm.template.layout, prep.motors, raw)
+        except SimError as e:
+            raise _Fallback(str(e)) from e
         return raw, prep.motors
 
     def _run_batched(self, targets, surface, normal, approach):

@@ -325,3 +325,56 @@ def test_a_failing_touch_in_a_batch_raises_the_sequential_error():
     assert pr.batched_runs == 1
     with pytest.raises(ProbingError, match="misses the artefact"):  # plans together: the same error
         Prober(G, [s], pretravel_sigma=1e-7, seed=2).run_plans([good, bad])
+
+
+def _laser_miss_prober(radius=None):
+    """A prober on the nominal twin whose laser a is tilted by 2 mrad and whose reflector a has
+    ``radius`` (every other geom invisible to the rays, so that a beam past the reflector reads
+    -1): the beam's offset on the reflector face shrinks as the probe moves along -x."""
+    import mujoco
+
+    pr = Prober(G, [sphere_shape("ball", C, 0.02)], seed=2)
+    m = pr.vm.model
+    for g in range(m.ngeom):
+        if not m.geom(g).name.startswith("reflector"):
+            m.geom_rgba[g, 3], m.geom_matid[g] = 0.0, -1
+    sid, gid = m.site("laser_origin_a").id, m.geom("reflector_a").id
+    turn, out = np.zeros(4), np.zeros(4)
+    mujoco.mju_axisAngle2Quat(turn, np.array([0.0, 1.0, 0.0]), 2e-3)
+    mujoco.mju_mulQuat(out, m.site_quat[sid].copy(), turn)
+    m.site_quat[sid] = out
+    if radius is not None:
+        m.geom_size[gid, 0] = radius
+    return pr, sid, gid
+
+
+def test_a_laser_miss_during_the_search_raises_the_sequential_error():
+    """The reference measures every evaluation of the trigger search quasi-statically, which
+    raises where a laser beam misses its reflector; the batched touches check the same readings
+    and leave it to the reference: a beam that misses at the path's start (s = 0) and hits from
+    the contact on (the latch's reading is valid) raises the reference's error, not a touch."""
+    from errors.metrology import TouchPlan
+    from sim import SimError
+
+    n = np.array([1.0, 0.0, 0.0])
+    plan = TouchPlan(("ball",), (C + 0.01 * n)[None], n[None], -n[None])
+    start = C + 0.01 * n + (P.tip_radius + P.approach_distance) * n
+    pr, sid, gid = _laser_miss_prober()
+    offsets = []
+    for s in (0.0, P.approach_distance):  # the beam's offset from the reflector's axis at s
+        reading = pr.vm.measure(inverse(G, start - s * n, check_limits=False), random=False).lasers[0]
+        d = pr.vm.data
+        r = d.site_xpos[sid] + reading * d.site_xmat[sid].reshape(3, 3)[:, 2] - d.geom_xpos[gid]
+        axis = d.geom_xmat[gid].reshape(3, 3)[:, 2]
+        offsets.append(float(np.linalg.norm(r - (r @ axis) * axis)))
+    assert offsets[0] > offsets[1]
+    radius = 0.5 * sum(offsets)
+    pr, _, _ = _laser_miss_prober(radius)
+    assert np.all(pr.vm.measure(inverse(G, start - P.approach_distance * n, check_limits=False), random=False)
+                  .lasers > 0)  # the contact and the latch see the reflector ...
+    with pytest.raises(SimError, match="missed its reflector") as ref_err:  # ... the start does not
+        _laser_miss_prober(radius)[0].run(plan, batched=False)
+    pr, _, _ = _laser_miss_prober(radius)
+    with pytest.raises(SimError, match="missed its reflector") as err:
+        pr.run(plan)
+    assert str(err.value) == str(ref_err.value) and pr.batched_runs == 0
