@@ -52,6 +52,7 @@ from .exceptions import SimError
 from .machine import VirtualMachine, check_readings
 from .perturb import Perturbation, inject
 from .seeding import independent_seeds
+from .template import share_spec
 
 __all__ = ["ProbingError", "ArtefactOutOfWorkspace", "Touch", "Prober", "probing_perturbation",
            "MOVING_SOURCES", "MAX_NORMAL_ANGLE"]
@@ -79,7 +80,7 @@ def _scene(geometry, shapes, spec):
                  np.asarray(s.half, float).tobytes()) for s in shapes)
     out = cache.get(key)
     if out is None:
-        out = cache[key] = scene_spec(geometry, shapes)
+        out = cache[key] = share_spec(scene_spec(geometry, shapes))  # made here, never edited: shared
         if len(cache) > 16:
             cache.pop(next(iter(cache)))
     return out

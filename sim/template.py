@@ -26,7 +26,7 @@ from . import edits
 from .exceptions import SimError
 from .mjcf import ModelSettings, rotation_to_quat
 
-__all__ = ["Template", "Layout", "Prepared", "template", "structure_of", "EDITABLE_FIELDS", "RECORDING_PREFIX"]
+__all__ = ["Template", "Layout", "Prepared", "template", "structure_of", "share_spec", "EDITABLE_FIELDS", "RECORDING_PREFIX"]
 
 EDITABLE_FIELDS = ("site_pos", "site_quat", "geom_pos", "geom_quat", "body_pos", "body_quat", "jnt_axis",
                    "jnt_range", "jnt_limited", "jnt_solref", "jnt_solimp", "sensor_noise")
@@ -271,7 +271,16 @@ def _batched_inverse(jac) -> np.ndarray:
 
 
 _TEMPLATES: collections.OrderedDict = collections.OrderedDict()
-_SPEC_TEMPLATES: collections.OrderedDict = collections.OrderedDict()  # explicit specs: (spec, template)
+_SPEC_TEMPLATES: collections.OrderedDict = collections.OrderedDict()  # shared specs: (spec, template)
+_SHARED_SPECS: "weakref.WeakSet" = weakref.WeakSet()  # the library's own specs, never edited (share_spec)
+
+
+def share_spec(spec):
+    """Mark ``spec``, a spec the library made and never edits again (the probe's cached scene,
+    :mod:`sim.probing`), as one whose templates :func:`template` caches by its identity;
+    returns it. A caller's spec is not marked: its templates compile afresh, edits and all."""
+    _SHARED_SPECS.add(spec)
+    return spec
 
 
 RECORDING_PREFIX = "record_"
@@ -300,10 +309,12 @@ def template(geometry: Geometry, structure: tuple = (), settings: ModelSettings 
     ``record`` (the model with the recording sensors of dynamic runs), ``frame`` ("rigid" or
     "elastic", :func:`sim.machine.machine_spec`) and ``bearings`` (None: the machine file's)).
 
-    ``spec`` (an explicit starting model, e.g. the probe's scene) is cached by that object's
-    identity (a spec is not edited once a template was made from it).
+    ``spec`` (an explicit starting model) compiles afresh, unless the library marked it as its
+    own (:func:`share_spec`, the probe's cached scene): then cached by that object's identity.
     """
     if spec is not None:
+        if spec not in _SHARED_SPECS:  # a caller's spec may have been edited since: compiled as it is now
+            return Template(geometry, settings, structure, spec=spec, record=record, frame=frame, bearings=bearings)
         key = (id(spec), _geometry_key(geometry), settings, tuple(structure), bool(record), frame, bearings)
         hit = _SPEC_TEMPLATES.get(key)
         if hit is not None and hit[0] is spec:

@@ -95,3 +95,21 @@ def test_a_perturbed_dynamic_run_equals_the_reference(geometry):
     for name in ("tip_true", "encoders", "lasers", "body_pos", "body_quat"):
         assert np.max(np.abs(getattr(a, name) - getattr(b, name))) <= TOL, name
     assert np.max(np.abs(a.residual - b.residual)) <= TOL
+
+
+def test_an_explicit_spec_edited_between_two_machines_compiles_afresh(geometry):
+    """VirtualMachine(spec=...) takes the spec as it is when the machine is built: a caller who
+    edits it and builds another machine from the same object gets the edit (only the library's
+    own never-edited specs, sim.template.share_spec, share a cached template)."""
+    from sim.machine import machine_spec
+    from sim.template import share_spec
+
+    spec = machine_spec(geometry).copy()
+    first = VirtualMachine(geometry, spec=spec)
+    radius = float(first.model.geom("hub").size[0])
+    spec.geom("hub").size = [2 * radius, 0.0, 0.0]
+    second = VirtualMachine(geometry, spec=spec)
+    assert second.template is not first.template
+    assert second.model.geom("hub").size[0] == 2 * radius and first.model.geom("hub").size[0] == radius
+    shared = share_spec(machine_spec(geometry).copy())
+    assert VirtualMachine(geometry, spec=shared).template is VirtualMachine(geometry, spec=shared).template
