@@ -45,7 +45,8 @@ import weakref
 
 import numpy as np
 
-from kinematics import DISTRIBUTIONS, MODES, Geometry, draw_errors, inverse, lengths_from_lasers, measure, reachable
+from kinematics import (DISTRIBUTIONS, MODES, Geometry, TetracmmError, draw_errors, inverse, lengths_from_lasers, measure,
+                        reachable)
 
 from .artefacts import scene_spec
 from .exceptions import SimError
@@ -102,6 +103,12 @@ def _reachable(geometry, pts):
 
 class _Fallback(Exception):
     """The batched touches cannot promise the reference's result here (:meth:`Prober.run`)."""
+
+
+#: what makes the batched touches leave a plan to the reference (Prober.run): their own refusal, and the
+#: library's errors, which the reference raises for the same inputs (a failing touch, an unreachable point,
+#: a projection that fails, a laser that misses); any other exception is a bug and propagates
+_FALLBACK_ERRORS = (_Fallback, TetracmmError)
 
 
 class ArtefactOutOfWorkspace(SimError):
@@ -341,7 +348,7 @@ class Prober:
             saved = self._snapshot()
             try:
                 out = self._run_batched(plan.targets, plan.surface, plan.normal, plan.approach)
-            except Exception:  # noqa: BLE001 -- the reference decides (and raises its own error)
+            except _FALLBACK_ERRORS:  # the reference decides (and raises its own error); a bug propagates
                 self._restore(saved)
                 out = None
         if out is None:
@@ -369,7 +376,7 @@ class Prober:
                 touches = self._run_batched(
                     tuple(t for plan in plans for t in plan.targets), np.concatenate([plan.surface for plan in plans]),
                     np.concatenate([plan.normal for plan in plans]), np.concatenate([plan.approach for plan in plans]))
-            except Exception:  # noqa: BLE001 -- the reference decides (and raises its own error)
+            except _FALLBACK_ERRORS:  # the reference decides (and raises its own error); a bug propagates
                 self._restore(saved)
             else:
                 self.batched_runs += len(plans)

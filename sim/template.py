@@ -26,7 +26,8 @@ from . import edits
 from .exceptions import SimError
 from .mjcf import ModelSettings, rotation_to_quat
 
-__all__ = ["Template", "Layout", "Prepared", "template", "structure_of", "share_spec", "EDITABLE_FIELDS", "RECORDING_PREFIX"]
+__all__ = ["Template", "Layout", "Prepared", "template", "structure_of", "share_spec", "EDITABLE_FIELDS",
+           "RECORDING_PREFIX"]
 
 EDITABLE_FIELDS = ("site_pos", "site_quat", "geom_pos", "geom_quat", "body_pos", "body_quat", "jnt_axis",
                    "jnt_range", "jnt_limited", "jnt_solref", "jnt_solimp", "sensor_noise")

@@ -378,3 +378,33 @@ def test_a_laser_miss_during_the_search_raises_the_sequential_error():
     with pytest.raises(SimError, match="missed its reflector") as err:
         pr.run(plan)
     assert str(err.value) == str(ref_err.value) and pr.batched_runs == 0
+
+
+def test_a_bug_in_the_batched_touches_is_not_hidden_by_the_fallback(monkeypatch):
+    """The batched path leaves a plan to the reference on its own refusal or a library error (the
+    reference raises it for the same inputs); any other exception is a bug and propagates, from
+    Prober.run and Prober.run_plans alike."""
+    from errors.metrology import TouchPlan
+    from kinematics import OutOfWorkspace
+
+    n = np.array([0.0, 0.0, 1.0])
+    plan = TouchPlan(("ball",), (C + 0.01 * n)[None], n[None], -n[None])
+    shapes = [sphere_shape("ball", C, 0.02)]
+
+    def bug(*args, **kwargs):
+        raise RuntimeError("a bug in the batched path")
+
+    monkeypatch.setattr(Prober, "_run_batched", bug)
+    with pytest.raises(RuntimeError, match="a bug"):
+        Prober(G, shapes).run(plan)
+    with pytest.raises(RuntimeError, match="a bug"):
+        Prober(G, shapes).run_plans([plan])
+
+    def refused(*args, **kwargs):
+        raise OutOfWorkspace("leg_length", "the library's error: the reference decides")
+
+    monkeypatch.setattr(Prober, "_run_batched", refused)
+    pr, ref = Prober(G, shapes), Prober(G, shapes)
+    _same_touches(pr.run(plan), ref.run(plan, batched=False))
+    _same_touches(pr.run_plans([plan])[0], ref.run(plan, batched=False))
+    assert pr.batched_runs == 0
