@@ -242,6 +242,26 @@ def test_binomial_interval_and_coverage_check():
         coverage_check("t", "s", e, np.zeros(400), np.zeros(400))
 
 
+@pytest.mark.parametrize("level", [0.99, 0.95, 0.9, 0.5])
+def test_the_intervals_are_scipy_stats_to_the_bit(level):
+    """binomial_interval's ends (the quantile from scipy.special.bdtr) and u_ratio_interval (the
+    chi-square quantile from scipy.special.gammaincinv) are what scipy.stats.binom.ppf and
+    scipy.stats.chi2.ppf give, as the check computed them before, to the bit for every n in
+    1..500 machines."""
+    from scipy import stats
+
+    a = (1.0 - level) / 2.0
+    ns = np.arange(1, 501)
+    for p in (0.95, 0.5, 0.99, 0.8):
+        lo, hi = stats.binom.ppf(a, ns, p) / ns, stats.binom.ppf(1.0 - a, ns, p) / ns
+        got = np.array([binomial_interval(int(n), p, level) for n in ns])
+        assert np.array_equal(got[:, 0], lo) and np.array_equal(got[:, 1], hi), p
+    ratio = 0.9
+    expected = np.stack([ratio * np.sqrt(ns / stats.chi2.ppf(1.0 - a, ns)),
+                         ratio * np.sqrt(ns / stats.chi2.ppf(a, ns))], axis=1)
+    assert np.array_equal(np.array([u_ratio_interval(ratio, int(n), level) for n in ns]), expected)
+
+
 def test_the_u_ratio_interval_covers_at_its_level():
     """rms(E / u) over N normal errors: its 99 % interval holds the true ratio in 99 % of 4000
     repetitions (binomial band +- 4 sd), and a check's u_ratio reads a halved u as 2."""
