@@ -408,3 +408,52 @@ def test_a_bug_in_the_batched_touches_is_not_hidden_by_the_fallback(monkeypatch)
     _same_touches(pr.run(plan), ref.run(plan, batched=False))
     _same_touches(pr.run_plans([plan])[0], ref.run(plan, batched=False))
     assert pr.batched_runs == 0
+
+
+def test_a_motion_order_other_than_predicted_falls_back_to_the_sequential_touches(monkeypatch):
+    """The batched touches predict each touch's backlash sides from the previous touch's first
+    contact (s = L) and check the prediction against its latch; a second touch that starts
+    between the first one's contact and latch (each motor moves the other way from the latch than
+    from the contact) is refused by that check alone: the plan runs as the reference, bit for bit,
+    and is not counted as batched."""
+    from errors.metrology import TouchPlan
+
+    t = G.error_table("actual")
+    kw = dict(perturbation=Perturbation.draw(G, "actual", seed=3), pretravel_sigma=t.standard_uncertainty(t.ep),
+              seed=11)
+    n1, n2 = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    ball = sphere_shape("ball", C, 0.02)
+    first = TouchPlan(("ball",), (C + 0.01 * n1)[None], n1[None], -n1[None])
+    s1 = Prober(G, [ball], **kw).run(first, batched=False)[0]
+    assert abs(s1.s + P.overtravel - P.approach_distance) > 1e-6  # the latch is not at the first contact
+    middle = s1.start - n1 * 0.5 * (P.approach_distance + s1.s + P.overtravel)  # between contact and latch
+    surface2 = middle - (P.tip_radius + P.approach_distance) * n2
+    side = sphere_shape("side", surface2 - 0.005 * n2, 0.01)  # diameter 10 mm
+    plan = TouchPlan(("ball", "side"), np.array([C + 0.01 * n1, surface2]), np.array([n1, n2]),
+                     -np.array([n1, n2]))
+    shapes = [ball, side]
+    ref = Prober(G, shapes, **kw)
+    expected = ref.run(plan, batched=False)
+    assert np.array_equal(expected[1].start, middle) and expected[0].s == s1.s
+    refusals = []
+    batched = Prober._run_batched
+
+    def spy(self, *args):
+        try:
+            return batched(self, *args)
+        except Exception as e:
+            refusals.append(e)
+            raise
+
+    monkeypatch.setattr(Prober, "_run_batched", spy)
+    # run_plans: the plans together, then (refused) plan by plan as run does: refused twice
+    for run, tries in ((lambda pr: pr.run(plan), 1), (lambda pr: pr.run_plans([plan])[0], 2)):
+        pr = Prober(G, shapes, **kw)
+        _same_touches(run(pr), expected)
+        assert pr.batched_runs == 0 and pr.evaluations == ref.evaluations
+        assert np.array_equal(pr.vm._side, ref.vm._side) and np.array_equal(pr.vm._last, ref.vm._last)
+        assert pr.rng.bit_generator.state == ref.rng.bit_generator.state  # the same draws, rewound and redone
+        assert pr.vm.rng.bit_generator.state == ref.vm.rng.bit_generator.state
+        assert [str(e) for e in refusals] == ["the order of motion differs from its prediction"] * tries
+        refusals.clear()
+    assert Prober(G, shapes, **kw).run(TouchPlan(("side",), surface2[None], n2[None], -n2[None]))  # alone: batched
