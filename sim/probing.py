@@ -340,8 +340,9 @@ class Prober:
         then every latch in one batch (:meth:`_run_batched`); the same draws in the same order
         and the same touches, to the bit, as :meth:`touch` one after the other (``batched=False``,
         the reference; tests/test_metrology_twin.py). Where the batch cannot promise that (a
-        failed touch, an unreachable point, a configuration without a nominal start, an order
-        of motion other than predicted), the state is rewound and the reference runs."""
+        failed touch, an unreachable point, a configuration without a nominal start, a laser
+        beam missing its reflector, an order of motion other than predicted: ``_FALLBACK_ERRORS``),
+        the state is rewound and the reference runs; any other exception propagates."""
         self.check_reachable(plan)
         out = None
         if batched and self._batchable():

@@ -32,7 +32,8 @@ def binomial_interval(n: int, p: float = 0.95, level: float = 0.99) -> tuple:
 
 def _binom_quantile(q: float, n: int, p: float) -> int:
     """The smallest k with P(X <= k) >= q for X ~ Binomial(n, p) (``scipy.stats.binom.ppf``'s
-    definition, tested against it; ``scipy.special.bdtr``, without importing scipy.stats)."""
+    definition, tested against it for n in 1..500, tests/test_metrology_features.py;
+    ``scipy.special.bdtr``, without importing scipy.stats)."""
     from scipy import special
 
     cdf = special.bdtr(np.arange(n + 1), n, p)
