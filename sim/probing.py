@@ -45,13 +45,15 @@ import weakref
 
 import numpy as np
 
-from kinematics import DISTRIBUTIONS, MODES, Geometry, draw_errors, inverse, lengths_from_lasers, measure, reachable
+from kinematics import (DISTRIBUTIONS, MODES, Geometry, TetracmmError, draw_errors, inverse, lengths_from_lasers, measure,
+                        reachable)
 
 from .artefacts import scene_spec
 from .exceptions import SimError
-from .machine import VirtualMachine
+from .machine import VirtualMachine, check_readings
 from .perturb import Perturbation, inject
 from .seeding import independent_seeds
+from .template import share_spec
 
 __all__ = ["ProbingError", "ArtefactOutOfWorkspace", "Touch", "Prober", "probing_perturbation",
            "MOVING_SOURCES", "MAX_NORMAL_ANGLE"]
@@ -79,7 +81,7 @@ def _scene(geometry, shapes, spec):
                  np.asarray(s.half, float).tobytes()) for s in shapes)
     out = cache.get(key)
     if out is None:
-        out = cache[key] = scene_spec(geometry, shapes)
+        out = cache[key] = share_spec(scene_spec(geometry, shapes))  # made here, never edited: shared
         if len(cache) > 16:
             cache.pop(next(iter(cache)))
     return out
@@ -101,6 +103,12 @@ def _reachable(geometry, pts):
 
 class _Fallback(Exception):
     """The batched touches cannot promise the reference's result here (:meth:`Prober.run`)."""
+
+
+#: what makes the batched touches leave a plan to the reference (Prober.run): their own refusal, and the
+#: library's errors, which the reference raises for the same inputs (a failing touch, an unreachable point,
+#: a projection that fails, a laser that misses); any other exception is a bug and propagates
+_FALLBACK_ERRORS = (_Fallback, TetracmmError)
 
 
 class ArtefactOutOfWorkspace(SimError):
@@ -332,15 +340,16 @@ class Prober:
         then every latch in one batch (:meth:`_run_batched`); the same draws in the same order
         and the same touches, to the bit, as :meth:`touch` one after the other (``batched=False``,
         the reference; tests/test_metrology_twin.py). Where the batch cannot promise that (a
-        failed touch, an unreachable point, a configuration without a nominal start, an order
-        of motion other than predicted), the state is rewound and the reference runs."""
+        failed touch, an unreachable point, a configuration without a nominal start, a laser
+        beam missing its reflector, an order of motion other than predicted: ``_FALLBACK_ERRORS``),
+        the state is rewound and the reference runs; any other exception propagates."""
         self.check_reachable(plan)
         out = None
         if batched and self._batchable():
             saved = self._snapshot()
             try:
                 out = self._run_batched(plan.targets, plan.surface, plan.normal, plan.approach)
-            except Exception:  # noqa: BLE001 -- the reference decides (and raises its own error)
+            except _FALLBACK_ERRORS:  # the reference decides (and raises its own error); a bug propagates
                 self._restore(saved)
                 out = None
         if out is None:
@@ -368,7 +377,7 @@ class Prober:
                 touches = self._run_batched(
                     tuple(t for plan in plans for t in plan.targets), np.concatenate([plan.surface for plan in plans]),
                     np.concatenate([plan.normal for plan in plans]), np.concatenate([plan.approach for plan in plans]))
-            except Exception:  # noqa: BLE001 -- the reference decides (and raises its own error)
+            except _FALLBACK_ERRORS:  # the reference decides (and raises its own error); a bug propagates
                 self._restore(saved)
             else:
                 self.batched_runs += len(plans)
@@ -430,6 +439,10 @@ class Prober:
             geoms = np.array([self._geoms[t] for t in targets])
         raw, _, _ = vm.engine.measure(prep, rng=vm.rng, random=random, sides=sides,
                                       distance=None if random else (self._probe, geoms))
+        try:  # every evaluation of the reference is a vm.measure, whose quasi_static checks its readings
+            check_readings(vm.template.layout, prep.motors, raw)
+        except SimError as e:
+            raise _Fallback(str(e)) from e
         return raw, prep.motors
 
     def _run_batched(self, targets, surface, normal, approach):

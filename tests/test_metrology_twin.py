@@ -325,3 +325,135 @@ def test_a_failing_touch_in_a_batch_raises_the_sequential_error():
     assert pr.batched_runs == 1
     with pytest.raises(ProbingError, match="misses the artefact"):  # plans together: the same error
         Prober(G, [s], pretravel_sigma=1e-7, seed=2).run_plans([good, bad])
+
+
+def _laser_miss_prober(radius=None):
+    """A prober on the nominal twin whose laser a is tilted by 2 mrad and whose reflector a has
+    ``radius`` (every other geom invisible to the rays, so that a beam past the reflector reads
+    -1): the beam's offset on the reflector face shrinks as the probe moves along -x."""
+    import mujoco
+
+    pr = Prober(G, [sphere_shape("ball", C, 0.02)], seed=2)
+    m = pr.vm.model
+    for g in range(m.ngeom):
+        if not m.geom(g).name.startswith("reflector"):
+            m.geom_rgba[g, 3], m.geom_matid[g] = 0.0, -1
+    sid, gid = m.site("laser_origin_a").id, m.geom("reflector_a").id
+    turn, out = np.zeros(4), np.zeros(4)
+    mujoco.mju_axisAngle2Quat(turn, np.array([0.0, 1.0, 0.0]), 2e-3)
+    mujoco.mju_mulQuat(out, m.site_quat[sid].copy(), turn)
+    m.site_quat[sid] = out
+    if radius is not None:
+        m.geom_size[gid, 0] = radius
+    return pr, sid, gid
+
+
+def test_a_laser_miss_during_the_search_raises_the_sequential_error():
+    """The reference measures every evaluation of the trigger search quasi-statically, which
+    raises where a laser beam misses its reflector; the batched touches check the same readings
+    and leave it to the reference: a beam that misses at the path's start (s = 0) and hits from
+    the contact on (the latch's reading is valid) raises the reference's error, not a touch."""
+    from errors.metrology import TouchPlan
+    from sim import SimError
+
+    n = np.array([1.0, 0.0, 0.0])
+    plan = TouchPlan(("ball",), (C + 0.01 * n)[None], n[None], -n[None])
+    start = C + 0.01 * n + (P.tip_radius + P.approach_distance) * n
+    pr, sid, gid = _laser_miss_prober()
+    offsets = []
+    for s in (0.0, P.approach_distance):  # the beam's offset from the reflector's axis at s
+        reading = pr.vm.measure(inverse(G, start - s * n, check_limits=False), random=False).lasers[0]
+        d = pr.vm.data
+        r = d.site_xpos[sid] + reading * d.site_xmat[sid].reshape(3, 3)[:, 2] - d.geom_xpos[gid]
+        axis = d.geom_xmat[gid].reshape(3, 3)[:, 2]
+        offsets.append(float(np.linalg.norm(r - (r @ axis) * axis)))
+    assert offsets[0] > offsets[1]
+    radius = 0.5 * sum(offsets)
+    pr, _, _ = _laser_miss_prober(radius)
+    assert np.all(pr.vm.measure(inverse(G, start - P.approach_distance * n, check_limits=False), random=False)
+                  .lasers > 0)  # the contact and the latch see the reflector ...
+    with pytest.raises(SimError, match="missed its reflector") as ref_err:  # ... the start does not
+        _laser_miss_prober(radius)[0].run(plan, batched=False)
+    pr, _, _ = _laser_miss_prober(radius)
+    with pytest.raises(SimError, match="missed its reflector") as err:
+        pr.run(plan)
+    assert str(err.value) == str(ref_err.value) and pr.batched_runs == 0
+
+
+def test_a_bug_in_the_batched_touches_is_not_hidden_by_the_fallback(monkeypatch):
+    """The batched path leaves a plan to the reference on its own refusal or a library error (the
+    reference raises it for the same inputs); any other exception is a bug and propagates, from
+    Prober.run and Prober.run_plans alike."""
+    from errors.metrology import TouchPlan
+    from kinematics import OutOfWorkspace
+
+    n = np.array([0.0, 0.0, 1.0])
+    plan = TouchPlan(("ball",), (C + 0.01 * n)[None], n[None], -n[None])
+    shapes = [sphere_shape("ball", C, 0.02)]
+
+    def bug(*args, **kwargs):
+        raise RuntimeError("a bug in the batched path")
+
+    monkeypatch.setattr(Prober, "_run_batched", bug)
+    with pytest.raises(RuntimeError, match="a bug"):
+        Prober(G, shapes).run(plan)
+    with pytest.raises(RuntimeError, match="a bug"):
+        Prober(G, shapes).run_plans([plan])
+
+    def refused(*args, **kwargs):
+        raise OutOfWorkspace("leg_length", "the library's error: the reference decides")
+
+    monkeypatch.setattr(Prober, "_run_batched", refused)
+    pr, ref = Prober(G, shapes), Prober(G, shapes)
+    _same_touches(pr.run(plan), ref.run(plan, batched=False))
+    _same_touches(pr.run_plans([plan])[0], ref.run(plan, batched=False))
+    assert pr.batched_runs == 0
+
+
+def test_a_motion_order_other_than_predicted_falls_back_to_the_sequential_touches(monkeypatch):
+    """The batched touches predict each touch's backlash sides from the previous touch's first
+    contact (s = L) and check the prediction against its latch; a second touch that starts
+    between the first one's contact and latch (each motor moves the other way from the latch than
+    from the contact) is refused by that check alone: the plan runs as the reference, bit for bit,
+    and is not counted as batched."""
+    from errors.metrology import TouchPlan
+
+    t = G.error_table("actual")
+    kw = dict(perturbation=Perturbation.draw(G, "actual", seed=3), pretravel_sigma=t.standard_uncertainty(t.ep),
+              seed=11)
+    n1, n2 = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    ball = sphere_shape("ball", C, 0.02)
+    first = TouchPlan(("ball",), (C + 0.01 * n1)[None], n1[None], -n1[None])
+    s1 = Prober(G, [ball], **kw).run(first, batched=False)[0]
+    assert abs(s1.s + P.overtravel - P.approach_distance) > 1e-6  # the latch is not at the first contact
+    middle = s1.start - n1 * 0.5 * (P.approach_distance + s1.s + P.overtravel)  # between contact and latch
+    surface2 = middle - (P.tip_radius + P.approach_distance) * n2
+    side = sphere_shape("side", surface2 - 0.005 * n2, 0.01)  # diameter 10 mm
+    plan = TouchPlan(("ball", "side"), np.array([C + 0.01 * n1, surface2]), np.array([n1, n2]),
+                     -np.array([n1, n2]))
+    shapes = [ball, side]
+    ref = Prober(G, shapes, **kw)
+    expected = ref.run(plan, batched=False)
+    assert np.array_equal(expected[1].start, middle) and expected[0].s == s1.s
+    refusals = []
+    batched = Prober._run_batched
+
+    def spy(self, *args):
+        try:
+            return batched(self, *args)
+        except Exception as e:
+            refusals.append(e)
+            raise
+
+    monkeypatch.setattr(Prober, "_run_batched", spy)
+    # run_plans: the plans together, then (refused) plan by plan as run does: refused twice
+    for run, tries in ((lambda pr: pr.run(plan), 1), (lambda pr: pr.run_plans([plan])[0], 2)):
+        pr = Prober(G, shapes, **kw)
+        _same_touches(run(pr), expected)
+        assert pr.batched_runs == 0 and pr.evaluations == ref.evaluations
+        assert np.array_equal(pr.vm._side, ref.vm._side) and np.array_equal(pr.vm._last, ref.vm._last)
+        assert pr.rng.bit_generator.state == ref.rng.bit_generator.state  # the same draws, rewound and redone
+        assert pr.vm.rng.bit_generator.state == ref.vm.rng.bit_generator.state
+        assert [str(e) for e in refusals] == ["the order of motion differs from its prediction"] * tries
+        refusals.clear()
+    assert Prober(G, shapes, **kw).run(TouchPlan(("side",), surface2[None], n2[None], -n2[None]))  # alone: batched
