@@ -34,7 +34,7 @@ from kinematics._lazy import lazy_package
 lazy_package(__name__, {
     "alarm": ("FaultStatistic", "SyntheticReadings", "alarm_threshold", "detection_power", "fault_statistic",
         "synthetic_readings"),
-    "analytic": ("K95_3D", "NONLINEARITY_LIMIT", "AnalyticResult", "analytic_model", "chi2_quantile",
+    "analytic": ("K95_3D", "NONLINEARITY_LIMIT", "AnalyticResult", "analytic_model", "chi2_ppf", "chi2_quantile",
         "coverage_factor", "ellipsoid_axes", "height_nonlinearity", "joint_covariance", "mahalanobis2",
         "normal_quantile", "propagate"),
     "budget": ("PAPER_DESIGN_SIGMA", "Budget", "error_budget", "paper_claim", "probing_force_share"),
@@ -67,7 +67,7 @@ lazy_package(__name__, {
 __all__ = [
     "FaultStatistic", "SyntheticReadings", "alarm_threshold", "detection_power", "fault_statistic",
     "synthetic_readings",
-    "K95_3D", "NONLINEARITY_LIMIT", "AnalyticResult", "analytic_model", "chi2_quantile", "coverage_factor",
+    "K95_3D", "NONLINEARITY_LIMIT", "AnalyticResult", "analytic_model", "chi2_ppf", "chi2_quantile", "coverage_factor",
     "ellipsoid_axes", "height_nonlinearity", "joint_covariance", "mahalanobis2", "normal_quantile", "propagate",
     "PAPER_DESIGN_SIGMA", "Budget", "error_budget", "paper_claim", "probing_force_share",
     "FitError", "IdentificationError", "InputError",

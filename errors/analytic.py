@@ -35,7 +35,7 @@ from .thermal import add_thermal_columns
 
 __all__ = ["K95_3D", "AnalyticResult", "propagate", "analytic_model", "coverage_factor",
            "ellipsoid_axes", "mahalanobis2", "joint_covariance", "height_nonlinearity", "NONLINEARITY_LIMIT",
-           "chi2_quantile", "normal_quantile", "normal_pdf"]
+           "chi2_ppf", "chi2_quantile", "normal_quantile", "normal_pdf"]
 
 #: rho above which the paper mode's first-order model is declared failed (module docstring).
 NONLINEARITY_LIMIT = 0.1
@@ -88,6 +88,16 @@ def _chi2_tails(x: float, dof: int):
     else:
         p = 1.0 - q
     return p, q, density
+
+
+def chi2_ppf(q, dof):
+    """``scipy.stats.chi2.ppf(q, dof)`` by its own definition, ``2 gammaincinv(dof / 2, q)``, the
+    same numbers to the bit (a test), from ``scipy.special`` (imported here at first use, ~0.2 s;
+    scipy.stats costs ~0.7 s more): arrays, any dof > 0. The checks' intervals use it where their
+    figures are scipy's; :func:`chi2_quantile` is the scalar quantile that needs no scipy."""
+    from scipy import special
+
+    return 2.0 * special.gammaincinv(np.asarray(dof, float) / 2, q)
 
 
 def chi2_quantile(p: float, dof: int) -> float:

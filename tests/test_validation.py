@@ -358,10 +358,10 @@ def test_column_injection_alone_is_the_one_of_all(geometry):
                 np.testing.assert_array_equal(a, b)
 
 
-def test_the_checks_chi2_quantile_is_scipy_stats_to_the_bit():
+def test_chi2_ppf_is_scipy_stats_to_the_bit():
     from scipy import stats
 
-    from sim.validation._scipy import chi2_ppf
+    from errors import chi2_ppf
 
     for dof in (1, 3, 90, 499, 999):
         q = np.array([0.0025, 0.005, 0.5, 0.995, 0.9975])

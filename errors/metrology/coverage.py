@@ -17,6 +17,7 @@ import dataclasses
 
 import numpy as np
 
+from ..analytic import chi2_ppf
 from ..exceptions import InputError
 
 __all__ = ["binomial_interval", "u_ratio_interval", "CoverageCheck", "coverage_check"]
@@ -45,11 +46,8 @@ def u_ratio_interval(ratio: float, n: int, level: float = 0.99) -> tuple:
     ``n`` normal errors (module docstring): (lo, hi)."""
     if not (isinstance(n, (int, np.integer)) and n >= 1):
         raise InputError(f"need at least one machine, got {n!r}")
-    from scipy import special
-
     a = (1.0 - level) / 2.0
-    chi2 = lambda q: 2.0 * special.gammaincinv(n / 2.0, q)  # noqa: E731 -- scipy.stats.chi2.ppf(q, n), by its definition
-    return (float(ratio * np.sqrt(n / chi2(1.0 - a))), float(ratio * np.sqrt(n / chi2(a))))
+    return (float(ratio * np.sqrt(n / chi2_ppf(1.0 - a, n))), float(ratio * np.sqrt(n / chi2_ppf(a, n))))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -59,7 +59,7 @@ import dataclasses
 
 import numpy as np
 
-from errors import (EXTRA_SOURCES, SOURCE_SETS, InputModel, NominalState, analytic_model, monte_carlo,
+from errors import (EXTRA_SOURCES, SOURCE_SETS, InputModel, NominalState, analytic_model, chi2_ppf, monte_carlo,
                     reading_covariance)
 from errors.compensation import compensated_measure
 from errors.compliance import FrameModel
@@ -69,7 +69,6 @@ from .. import (COMPONENT_SOURCES, SOURCES, Perturbation, SimInputError, chunks,
                 task_seeds)
 from ..engine import template
 from .elastic import tubes_changed
-from ._scipy import chi2_ppf
 
 __all__ = ["EnsembleCheck", "ModelAgreement", "ensemble_check", "ensemble_errors", "machine_errors", "PendingErrors",
            "ratio_interval", "fused_weights", "machine_temperature",

@@ -26,11 +26,10 @@ import dataclasses
 
 import numpy as np
 
-from errors import error_budget, joint_covariance, reading_covariance
+from errors import chi2_ppf, error_budget, joint_covariance, reading_covariance
 from kinematics import Geometry, forward, inverse, lengths_from_lasers, measure
 
 from .. import MasterCMM, Perturbation, VirtualMachine, independent_seeds
-from ._scipy import chi2_ppf
 
 __all__ = ["Points30", "points30_experiment", "normalised_chi2", "POINTS30_CONFIDENCE"]
 
