@@ -347,6 +347,9 @@ def inverse_each(geometry: Geometry, tip, initial, start=None):
     xf = _as_points(tip, "tip").reshape(-1, 3)
     z = _as_points(initial, "initial").reshape(-1, 3).copy()
     n = len(xf)
+    if len(z) != n or (start is not None and len(start[0]) != n):
+        raise InputError(f"inverse_each needs one start per tip: {n} tips, {len(z)} initial motors"
+                         + ("" if start is None else f", {len(start[0])} start poses"))
     if start is None:
         cur_tip, cur_piv, cur_len, _, ok = forward_groups(geometry, z)
     else:

@@ -194,8 +194,9 @@ class Template:
         return out
 
     def prepare_groups(self, motors: np.ndarray, groups=None, keep=None) -> Prepared:
-        """:meth:`prepare` of several batches at once, bit for bit: row k of the result is row k
-        of ``prepare(motors[groups == groups[k]])`` (each group's nominal forward as its own call,
+        """:meth:`prepare` of several batches at once, bit for bit: row k of the result is the row
+        of ``prepare(motors[groups == groups[k]])`` that motor row k became (each group's nominal
+        forward as its own call,
         :func:`kinematics.mechanism.forward_groups`; None: every row alone), only the rows ``keep``
         (an index array; None: all); not cached. For a rigid frame only."""
         from kinematics.mechanism import forward_groups

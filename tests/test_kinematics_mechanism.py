@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kinematics import (OutOfWorkspace, forward, home_pose, inverse, motor_jacobian,
+from kinematics import (InputError, OutOfWorkspace, forward, home_pose, inverse, motor_jacobian,
                         singular_margin)
 
 from conftest import random_motors
@@ -180,3 +180,7 @@ def test_forward_groups_and_inverse_each_are_the_one_call_paths_to_the_bit(geome
     fz, far_err, _ = inverse_each(geometry, far, np.zeros((1, 3)))
     one_z, one_ok = inverse(geometry, far[0], strict=False)
     assert not one_ok and not far_err[0] <= 1e-12
+    with pytest.raises(InputError, match="one start per tip"):
+        inverse_each(geometry, tips, starts[:-1])
+    with pytest.raises(InputError, match="start poses"):
+        inverse_each(geometry, tips[:5], z[:5], pose)
