@@ -157,7 +157,8 @@ def bench_startup(g, repeat: int):
     n = max(5, 2 * repeat)
     imp, imp_cpu = _wall("import kinematics, errors", n)
     bare, bare_cpu = _wall("import numpy", n)
-    full, full_cpu = _wall("import kinematics, errors\nfor p in (kinematics, errors):\n    [getattr(p, n) for n in p.__all__]", n)
+    full, full_cpu = _wall("import kinematics, errors\n"
+                           "for p in (kinematics, errors):\n    [getattr(p, n) for n in p.__all__]", n)
     cli, cli_cpu = _wall("import sys; sys.argv = ['tetracmm', '--help']\nimport runpy\ntry:\n"
                          "    runpy.run_module('scripts.cli', run_name='__main__')\nexcept SystemExit:\n    pass", n)
     nothing, nothing_cpu = _wall("pass", n)
