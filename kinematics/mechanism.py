@@ -252,11 +252,22 @@ def singular_margin(geometry: Geometry, pose: Pose) -> np.ndarray:
 
 def _inverse_batch(geometry, xf, z):
     """inverse()'s damped Newton on (n, 3) tips from (n, 3) starts: (z, err)."""
+    def rows(motors):
+        pose = forward(geometry, motors, strict=False, check_limits=False)
+        return pose.tip, pose.pivots, pose.lengths, pose.ok
+
+    z, err, _ = _damped_newton(geometry, xf, z, rows(z), rows)
+    return z, err
+
+
+def _damped_newton(geometry, xf, z, start, rows):
+    """The damped Newton of :func:`inverse` on (n, 3) tips ``xf`` from motors ``z`` (changed in
+    place) whose forward is ``start`` ``(tip, pivots, lengths, ok)``, each trial's forward by
+    ``rows(motors)`` (the same tuple): ``(z, err, (tip, pivots, lengths, ok))`` at the result."""
     n = len(xf)
-    pose = forward(geometry, z, strict=False, check_limits=False)
-    cur_tip, cur_piv, cur_len = pose.tip.copy(), pose.pivots.copy(), pose.lengths.copy()
+    cur_tip, cur_piv, cur_len, ok = (a.copy() for a in start)
     err = np.linalg.norm(cur_tip - xf, axis=-1)
-    err[~pose.ok] = np.inf
+    err[~ok] = np.inf
     radius = np.full(n, _TRUST_START)
     active = np.flatnonzero(err > _TIP_TOL)
     for _ in range(_INVERSE_ITER):
@@ -267,18 +278,17 @@ def _inverse_batch(geometry, xf, z):
         norm = np.linalg.norm(step, axis=-1)
         scale = np.minimum(1.0, radius[active] / np.maximum(norm, 1e-300))
         trial = z[active] + scale[:, None] * step
-        tpose = forward(geometry, trial, strict=False, check_limits=False)
-        terr = np.linalg.norm(tpose.tip - xf[active], axis=-1)
-        better = tpose.ok & (terr < err[active])
+        ttip, tpiv, tlen, tok = rows(trial)
+        terr = np.linalg.norm(ttip - xf[active], axis=-1)
+        better = tok & (terr < err[active])
         take = active[better]
         z[take] = trial[better]
         err[take] = terr[better]
-        cur_tip[take], cur_piv[take], cur_len[take] = (
-            tpose.tip[better], tpose.pivots[better], tpose.lengths[better])
-        radius[active] = np.where(better, np.minimum(2.0 * radius[active], _TRUST_MAX),
-                                  0.25 * radius[active])
+        cur_tip[take], cur_piv[take], cur_len[take] = ttip[better], tpiv[better], tlen[better]
+        ok[take] = True
+        radius[active] = np.where(better, np.minimum(2.0 * radius[active], _TRUST_MAX), 0.25 * radius[active])
         active = active[(err[active] > _TIP_TOL) & (radius[active] > 1e-12)]
-    return z, err
+    return z, err, (cur_tip, cur_piv, cur_len, ok)
 
 
 def forward_groups(geometry: Geometry, motors, groups=None):
@@ -350,34 +360,12 @@ def inverse_each(geometry: Geometry, tip, initial, start=None):
     if len(z) != n or (start is not None and len(start[0]) != n):
         raise InputError(f"inverse_each needs one start per tip: {n} tips, {len(z)} initial motors"
                          + ("" if start is None else f", {len(start[0])} start poses"))
-    if start is None:
-        cur_tip, cur_piv, cur_len, _, ok = forward_groups(geometry, z)
-    else:
-        cur_tip, cur_piv, cur_len, ok = start
-    cur_tip, cur_piv, cur_len, ok = cur_tip.copy(), cur_piv.copy(), cur_len.copy(), ok.copy()
-    err = np.linalg.norm(cur_tip - xf, axis=-1)
-    err[~ok] = np.inf
-    radius = np.full(n, _TRUST_START)
-    active = np.flatnonzero(err > _TIP_TOL)
-    for _ in range(_INVERSE_ITER):  # _inverse_batch's loop, the forward row by row
-        if active.size == 0:
-            break
-        here = _PoseView(cur_tip[active], cur_piv[active], cur_len[active])
-        step = -solve3(motor_jacobian(geometry, here), here.tip - xf[active])
-        norm = np.linalg.norm(step, axis=-1)
-        scale = np.minimum(1.0, radius[active] / np.maximum(norm, 1e-300))
-        trial = z[active] + scale[:, None] * step
-        ttip, tpiv, tlen, _, tok = forward_groups(geometry, trial)
-        terr = np.linalg.norm(ttip - xf[active], axis=-1)
-        better = tok & (terr < err[active])
-        take = active[better]
-        z[take] = trial[better]
-        err[take] = terr[better]
-        cur_tip[take], cur_piv[take], cur_len[take] = ttip[better], tpiv[better], tlen[better]
-        ok[take] = True
-        radius[active] = np.where(better, np.minimum(2.0 * radius[active], _TRUST_MAX), 0.25 * radius[active])
-        active = active[(err[active] > _TIP_TOL) & (radius[active] > 1e-12)]
-    return z, err, (cur_tip, cur_piv, cur_len, ok)
+
+    def rows(motors):  # the forward row by row
+        tip_, piv, lengths, _, ok_ = forward_groups(geometry, motors)
+        return tip_, piv, lengths, ok_
+
+    return _damped_newton(geometry, xf, z, rows(z) if start is None else start, rows)
 
 
 def inverse(geometry: Geometry, tip, *, initial=None, strict: bool = True, check_limits: bool = True):
