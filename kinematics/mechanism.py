@@ -19,7 +19,7 @@ import numpy as np
 from .exceptions import InputError, OutOfWorkspace, SingularConfiguration
 from .geometry import PAIRS, Geometry
 from .linalg import det3, inv3, solve3
-from .trilateration import COLLINEAR_TOLERANCE, trilaterate, trilateration_jacobians
+from .trilateration import _kernel_1, trilaterate, trilateration_jacobians
 
 __all__ = ["Pose", "forward", "inverse", "motor_jacobian", "singular_margin", "limit_violations",
            "home_pose", "home_leg_directions", "forward_groups", "inverse_each"]
@@ -536,29 +536,11 @@ def _forward_small(geometry, z):
 
 def _trilaterate_1(p, l):
     """kinematics.trilateration._kernel and trilaterate's checks at one point."""
-    ax, ay, az = p[0]
-    ex, ey, ez = p[1][0] - ax, p[1][1] - ay, p[1][2] - az
-    fx, fy, fz = p[2][0] - ax, p[2][1] - ay, p[2][2] - az
-    nx, ny, nz = ey * fz - ez * fy, ez * fx - ex * fz, ex * fy - ey * fx
-    ee = ex * ex + ey * ey + ez * ez
-    ff = fx * fx + fy * fy + fz * fz
-    ef = ex * fx + ey * fy + ez * fz
-    nn = ee * ff - ef * ef
-    la, lb, lc = l
-    la2 = la * la
-    k1 = (ee + la2 - lb * lb) * 0.5
-    k2 = (ff + la2 - lc * lc) * 0.5
+    x, y, z, ok, nn = _kernel_1(*p[0], *p[1], *p[2], *l)
     if nn == 0.0:
         raise _Exceptional
-    inv = 1.0 / nn
-    s = (k1 * ff - k2 * ef) * inv
-    t = (k2 * ee - k1 * ef) * inv
-    h = (la2 - (s * k1 + t * k2)) * inv
-    ok = nn > ee * ff * COLLINEAR_TOLERANCE and h >= 0.0 and nz != 0.0
-    h = -(math.sqrt(h) * (1.0 if nz > 0 else -1.0 if nz < 0 else 0.0)) if h >= 0.0 else math.nan
-    tip = [s * ex + ax + t * fx + h * nx, s * ey + ay + t * fy + h * ny, s * ez + az + t * fz + h * nz]
-    ok = ok and la > 0 and lb > 0 and lc > 0 and math.isfinite(tip[2])
-    return (tip if ok else [math.nan] * 3), ok
+    ok = ok and l[0] > 0 and l[1] > 0 and l[2] > 0 and math.isfinite(z)
+    return ([x, y, z] if ok else [math.nan] * 3), ok
 
 
 def _motor_jacobian_1(const, tip, p, l):

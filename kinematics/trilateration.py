@@ -157,36 +157,40 @@ _SCALAR_POINTS = 8
 
 
 def _kernel_scalar(p, l, out, ok):
-    """:func:`_kernel` on Python floats, for a few points: the same IEEE operations in the same
-    order (so the same bits, tested), numpy's inf/NaN where it divides by zero or takes the root
-    of a negative number."""
+    """:func:`_kernel` on Python floats, for a few points (:func:`_kernel_1` row by row)."""
     for r, (row, lr) in enumerate(zip(p.tolist(), l.tolist())):
-        ax, ay, az, bx, by, bz, cx, cy, cz = row
-        ex, ey, ez = bx - ax, by - ay, bz - az
-        fx, fy, fz = cx - ax, cy - ay, cz - az
-        nx = ey * fz - ez * fy
-        ny = ez * fx - ex * fz
-        nz = ex * fy - ey * fx
-        ee = ex * ex + ey * ey + ez * ez
-        ff = fx * fx + fy * fy + fz * fz
-        ef = ex * fx + ey * fy + ez * fz
-        nn = ee * ff - ef * ef
-        la, lb, lc = lr
-        la2 = la * la
-        k1 = ((ee + la2) - lb * lb) * 0.5
-        k2 = ((ff + la2) - lc * lc) * 0.5
-        inv = 1.0 / nn if nn != 0.0 else math.copysign(math.inf, nn)
-        s = (k1 * ff - k2 * ef) * inv
-        t = (k2 * ee - k1 * ef) * inv
-        h = (la2 - (s * k1 + t * k2)) * inv
-        good = nn > ee * ff * COLLINEAR_TOLERANCE and h >= 0.0 and nz != 0.0
-        h = math.sqrt(h) if h >= 0.0 else (h if math.isnan(h) else math.nan)
-        sign = 1.0 if nz > 0.0 else (-1.0 if nz < 0.0 else (0.0 if nz == 0.0 else math.nan))
-        h = -(h * sign)
-        out[r, 0] = ((s * ex + ax) + t * fx) + h * nx
-        out[r, 1] = ((s * ey + ay) + t * fy) + h * ny
-        out[r, 2] = ((s * ez + az) + t * fz) + h * nz
-        ok[r] = good
+        out[r, 0], out[r, 1], out[r, 2], ok[r], _ = _kernel_1(*row, *lr)
+
+
+def _kernel_1(ax, ay, az, bx, by, bz, cx, cy, cz, la, lb, lc):
+    """:func:`_kernel` at one point on Python floats: the same IEEE operations in the same order
+    (so the same bits, tested), numpy's inf/NaN where it divides by zero or takes the root of a
+    negative number. Returns ``(x, y, z, ok, nn)``, ``ok`` the kernel's (apex-below root of a
+    non-degenerate triangle) and ``nn`` the triangle's squared doubled area (0: degenerate)."""
+    ex, ey, ez = bx - ax, by - ay, bz - az
+    fx, fy, fz = cx - ax, cy - ay, cz - az
+    nx = ey * fz - ez * fy
+    ny = ez * fx - ex * fz
+    nz = ex * fy - ey * fx
+    ee = ex * ex + ey * ey + ez * ez
+    ff = fx * fx + fy * fy + fz * fz
+    ef = ex * fx + ey * fy + ez * fz
+    nn = ee * ff - ef * ef
+    la2 = la * la
+    k1 = ((ee + la2) - lb * lb) * 0.5
+    k2 = ((ff + la2) - lc * lc) * 0.5
+    inv = 1.0 / nn if nn != 0.0 else math.copysign(math.inf, nn)
+    s = (k1 * ff - k2 * ef) * inv
+    t = (k2 * ee - k1 * ef) * inv
+    h = (la2 - (s * k1 + t * k2)) * inv
+    good = nn > ee * ff * COLLINEAR_TOLERANCE and h >= 0.0 and nz != 0.0
+    h = math.sqrt(h) if h >= 0.0 else (h if math.isnan(h) else math.nan)
+    sign = 1.0 if nz > 0.0 else (-1.0 if nz < 0.0 else (0.0 if nz == 0.0 else math.nan))
+    h = -(h * sign)
+    x = ((s * ex + ax) + t * fx) + h * nx
+    y = ((s * ey + ay) + t * fy) + h * ny
+    z = ((s * ez + az) + t * fz) + h * nz
+    return x, y, z, good, nn
 
 
 def trilaterate(pivots, lengths, *, strict: bool = True):
