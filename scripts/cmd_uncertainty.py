@@ -184,12 +184,13 @@ def _validate(args) -> int:
         dump_json(out)
     else:
         print(f"E_n coverage over {machines} machines (Table 1 {args.values} values, seed {args.seed}), "
-              f"{res.wall_seconds:.0f} s on {ex.describe()}; |E_n| <= 1 must lie in the binomial 99 % interval "
-              "about 0.95")
+              f"{res.wall_seconds:.0f} s on {ex.describe()}; the fraction with |E_n| <= 1 must lie in the 99 % "
+              "interval about the probability the U claim (each U's trials within U)")
         for c, d in zip(res.checks, out["en_coverage"]):
             lo, hi = d["u_ratio_interval99"]
             print(f"  {c.task:<9s} {c.state:<11s} fraction {c.fraction_within:.3f} in [{c.interval99[0]:.3f}, "
-                  f"{c.interval99[1]:.3f}]: {'pass' if c.passed else 'FAIL'}   median U "
+                  f"{c.interval99[1]:.3f}] (claimed {d['claimed_coverage_mean']:.4f}): "
+                  f"{'pass' if c.passed else 'FAIL'}   median U "
                   f"{out['median_U_m'][c.task + '/' + c.state] * 1e6:.3g} um   rms(error / u) {c.u_ratio:.3f} "
                   f"(99 % {lo:.3f}-{hi:.3f})")
         print("PASSED" if res.passed else "FAILED")

@@ -17,7 +17,7 @@ import pytest
 import scipy.optimize
 
 from errors import FitError, InputError
-from errors.metrology import (MpeFit, binomial_interval, coverage_check, u_ratio_interval, decide, evaluate_lengths, evaluate_probing,
+from errors.metrology import (MpeFit, binomial_interval, coverage_check, coverage_interval, u_ratio_interval, decide, evaluate_lengths, evaluate_probing,
                               hemisphere_directions, iso10360_2_positions, iso10360_5_directions, mpe_fit, mpe_from_um,
                               plane_feature, sphere_feature)
 
@@ -240,6 +240,54 @@ def test_binomial_interval_and_coverage_check():
     assert not big.passed  # an uncertainty three times too large fails too
     with pytest.raises(InputError):
         coverage_check("t", "s", e, np.zeros(400), np.zeros(400))
+
+
+def test_the_poisson_binomial_interval_against_enumeration_and_the_binomial():
+    """coverage_interval: equal claims give binomial_interval's ends; unequal ones the quantiles of
+    the exact Poisson-binomial distribution, here enumerated over all 2^10 outcomes."""
+    import itertools
+
+    assert coverage_interval(np.full(200, 0.95)) == binomial_interval(200, 0.95)
+    rng = np.random.default_rng(11)
+    p = rng.uniform(0.6, 0.99, 10)
+    pmf = np.zeros(11)
+    for hits in itertools.product((0, 1), repeat=10):
+        h = np.array(hits)
+        pmf[h.sum()] += np.prod(np.where(h == 1, p, 1.0 - p))
+    cdf = np.cumsum(pmf)
+    for level in (0.99, 0.9, 0.5, 0.2):
+        a = (1.0 - level) / 2.0
+        expected = (int(np.argmax(cdf >= a - 1e-12)) / 10, int(np.argmax(cdf >= 1.0 - a - 1e-12)) / 10)
+        assert coverage_interval(p, level) == expected, level
+    # a large heterogeneous set: the interval holds the mean claim, and is no wider than the binomial's
+    q = rng.uniform(0.93, 0.98, 1000)
+    lo, hi = coverage_interval(q)
+    blo, bhi = binomial_interval(1000, float(np.mean(q)))
+    assert lo <= np.mean(q) <= hi and blo <= lo and hi <= bhi
+    for bad in ([], [0.5, 1.2], [np.nan]):
+        with pytest.raises(InputError):
+            coverage_interval(bad)
+    with pytest.raises(InputError):
+        coverage_check("t", "s", np.zeros(3), np.zeros(3), np.ones(3), p=[0.9, 0.9])
+
+
+def test_a_k2_statement_is_checked_against_its_own_probability():
+    """Exact normal errors with an exact u, U = 2 u: the fraction within +-U is 0.9545 on
+    average, not 0.95. At N = 5000 machines the interval about 0.95 fails this right U in about
+    13 % of repeated checks (not the 1 % it states); the interval about the claimed
+    P(|z| <= 2) fails it in about 1 %. 200 repetitions of each."""
+    from scipy import special
+
+    claimed = float(special.erf(2.0 / np.sqrt(2.0)))
+    rng = np.random.default_rng(12)
+    n, reps = 5000, 200
+    fails_095 = fails_claimed = 0
+    for _ in range(reps):
+        e = rng.standard_normal(n)
+        fails_095 += not coverage_check("t", "s", e, np.zeros(n), np.full(n, 2.0), p=0.95).passed
+        fails_claimed += not coverage_check("t", "s", e, np.zeros(n), np.full(n, 2.0), p=claimed).passed
+    assert fails_095 >= 12, fails_095  # binomial(200, 0.13): mean 26, sd 4.8
+    assert fails_claimed <= 7, fails_claimed  # binomial(200, 0.01): mean 2, sd 1.4
 
 
 @pytest.mark.parametrize("level", [0.99, 0.95, 0.9, 0.5])

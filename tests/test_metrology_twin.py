@@ -18,7 +18,7 @@ import pytest
 
 from errors.calibration import geometry_vector
 from errors.metrology import (DEFAULT_BACKLASH_RANDOM_SHARE, DEFAULT_LASER_RANDOM_SHARE, MachineKnowledge,
-                              backlash_sigmas, distance_task, flat, sphere_shape, sphere_task, task_errors,
+                              backlash_sigmas, binomial_interval, distance_task, flat, sphere_shape, sphere_task, task_errors,
                               task_uncertainty)
 from kinematics import forward, home_pose, inverse, load_geometry, trilaterate, trilateration_jacobians
 from sim import DEFAULT_RANDOM_SHARE, Perturbation, inject
@@ -136,6 +136,11 @@ def test_the_en_coverage_check_fails_for_a_halved_uncertainty():
     assert not halved.passed and halved.checks[0].fraction_within < halved.checks[0].interval99[0]
     d = res.to_dict()["en_coverage"][0]
     assert {"task", "state", "machines", "fraction_within", "interval99"} <= set(d) and d["machines"] == 60
+    # the interval is about the probability the shared uncalibrated U claims (its run's fraction within U)
+    claim = res.values[("distance", "nominal")][3]
+    assert np.all(claim == claim[0]) and 0.94 < claim[0] < 0.97 and d["claimed_coverage_mean"] == pytest.approx(claim[0], rel=1e-12)
+    assert tuple(d["interval99"]) == binomial_interval(60, float(claim[0]))
+    assert np.array_equal(halved.checks[0].claimed, claim)  # a halved U still claims what U claimed
 
 
 def _within_U(task, know, seed, trials=20_000):
@@ -145,11 +150,12 @@ def _within_U(task, know, seed, trials=20_000):
     return float(np.mean(np.abs(e - unc.mean_error) <= unc.U))
 
 
-def test_the_validation_tasks_u_is_a_95_percent_statement():
-    """The E_n check counts |E_n| <= 1 against Binomial(N, 0.95): it presumes U = 2u covers 95 %
-    of the task's output distribution (U is not the half-width of an S1 interval). For the
-    validation tasks' uncalibrated output (actual values, laser noise over 25 / 2 / 9 touches) the
-    fraction of fresh trials inside +- U is the normal's 0.9545 (band: +- 4.4 sd of 20 000 trials);
+def test_the_validation_tasks_u_is_a_normal_k2_statement():
+    """The E_n check counts |E_n| <= 1 against the probability each U claims, its own trials'
+    fraction within U (errors.metrology.coverage; U is not the half-width of an S1 interval).
+    For the validation tasks' uncalibrated output (actual values, laser noise over 25 / 2 / 9
+    touches) that probability, measured on fresh trials, is the normal's 0.9545, not 0.95 (band:
+    +- 4.4 sd of 20 000 trials);
     an output that is one uniform input (a distance whose only error is the common length error)
     lies inside +- 2u entirely (+- sqrt(3) u), and the same band refuses it."""
     know = MachineKnowledge.from_table(G, "actual")

@@ -203,6 +203,26 @@ def test_task_uncertainty_fixed_and_adaptive():
         task_uncertainty(task, know, PROBE, np.random.default_rng(0), block=1000, max_trials=1500)
 
 
+def test_the_probability_U_claims_is_its_trials_fraction_within_U():
+    """coverage_probability: the fraction of the run's own errors within U of their mean, for a
+    fixed run (the same rng regenerates the errors) and an adaptive one (all blocks); near
+    P(|z| <= 2) = 0.9545 for this near-normal distance task."""
+    know = MachineKnowledge.from_table(G, "actual")
+    task = distance_task(C - 0.03, C + 0.03, 0.01, 0.01)
+    fixed = task_uncertainty(task, know, PROBE, np.random.default_rng(4), trials=20_000)
+    readings = know.readings(task.plan.recorded_centres(PROBE))
+    e = task_errors(task, know, PROBE, np.random.default_rng(4), 20_000, readings)
+    assert np.mean(e) == pytest.approx(fixed.mean_error, rel=1e-12, abs=1e-18)
+    assert fixed.coverage_probability == np.count_nonzero(np.abs(e - np.mean(e)) <= fixed.U) / e.size
+    assert abs(fixed.coverage_probability - math.erf(2 / math.sqrt(2))) <= 4 * math.sqrt(0.0455 * 0.9545 / 20_000)
+    adaptive = task_uncertainty(task, know, PROBE, np.random.default_rng(5), block=5_000, n_dig=1)
+    rng = np.random.default_rng(5)
+    blocks = np.concatenate([task_errors(task, know, PROBE, rng, 5_000, readings) for _ in range(adaptive.blocks)])
+    assert adaptive.coverage_probability == np.count_nonzero(
+        np.abs(blocks - adaptive.mean_error) <= adaptive.U) / blocks.size
+    assert fixed.to_dict()["coverage_probability_of_U"] == fixed.coverage_probability
+
+
 def test_task_values_of_perfect_points():
     for task in (sphere_task(C, 0.02, 9), distance_task(C - 0.02, C + 0.03, 0.01, 0.01),
                  plane_task(C + [0.01, 0.02, -0.03], (0.2, 0.1, 1.0), 7)):

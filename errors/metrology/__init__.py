@@ -19,7 +19,7 @@ from kinematics._lazy import lazy_package
 #: submodule -> the public names it defines (loaded at first use: kinematics._lazy)
 lazy_package(__name__, {
     "artefacts": ("Shape", "box_along", "flat", "frame_along", "gauge_block", "sphere_shape", "step_gauge"),
-    "coverage": ("CoverageCheck", "binomial_interval", "coverage_check", "u_ratio_interval"),
+    "coverage": ("CoverageCheck", "binomial_interval", "coverage_check", "coverage_interval", "u_ratio_interval"),
     "features": ("PlaneFeature", "SphereFeature", "bidirectional_distance", "check_sphere_points",
         "plane_feature", "sphere_feature"),
     "iso10360": ("Decision", "LengthEvaluation", "MpeFit", "ProbingEvaluation", "decide", "evaluate_lengths",
@@ -34,7 +34,7 @@ lazy_package(__name__, {
 
 __all__ = [
     "Shape", "box_along", "flat", "frame_along", "gauge_block", "sphere_shape", "step_gauge",
-    "CoverageCheck", "binomial_interval", "coverage_check", "u_ratio_interval",
+    "CoverageCheck", "binomial_interval", "coverage_check", "coverage_interval", "u_ratio_interval",
     "PlaneFeature", "SphereFeature", "bidirectional_distance", "check_sphere_points", "plane_feature",
     "sphere_feature",
     "Decision", "LengthEvaluation", "MpeFit", "ProbingEvaluation", "decide", "evaluate_lengths",

@@ -1,10 +1,21 @@
 """The E_n coverage check of a virtual CMM against known truth (ISO/TS 15530-4 validation).
 
 Over N machines whose true task values are known, ``E_n = |measured - true| / U`` with U the
-virtual CMM's expanded uncertainty (k = 2) for that machine's state of knowledge. If U is a 95 %
-statement, the number of machines with ``|E_n| <= 1`` is Binomial(N, 0.95); the check passes when
-the observed fraction lies in that distribution's central 99 % interval
-(:func:`binomial_interval`): too few inside means U is too small, too many that it is too large.
+virtual CMM's expanded uncertainty (k = 2) for that machine's state of knowledge. Machine i's
+statement claims the probability p_i that its interval +-U holds the true value: the
+fraction of its Monte Carlo errors within U of their mean
+(:attr:`~.uncertainty.TaskUncertainty.coverage_probability`). If every statement is right, the
+number of machines with ``|E_n| <= 1`` is a sum of independent Bernoulli(p_i), Poisson-binomial
+(Binomial(N, p) when every p_i is p); the check passes when the observed fraction lies in that
+distribution's central 99 % interval (:func:`coverage_interval`): too few inside means U is too
+small, too many that it is too large.
+
+Why p_i and not 0.95: U = 2 u is a k = 2 statement, not a 95 % one. For a normal output its
+probability is P(|z| <= 2) = 0.9545, and the check's interval about 0.95 then fails a
+machine whose u is exact with a probability that grows with N instead of staying 1 %: at
+N = 1000, 0.9545 lies 1.9 standard errors below the top of [0.931, 0.967]
+(``tests/test_metrology_features.py`` measures it). A caller without the statements' own
+probability passes ``p = 0.95``, the GUM's "about 95 %" for k = 2.
 
 Beside the verdict, the scale of u itself: ``u_ratio = rms(2 E_n)``, the rms of the errors in
 units of u = U / 2 (1 for an exact u), and its 99 % interval (:func:`u_ratio_interval`: for
@@ -20,7 +31,7 @@ import numpy as np
 from ..analytic import chi2_ppf
 from ..exceptions import InputError
 
-__all__ = ["binomial_interval", "u_ratio_interval", "CoverageCheck", "coverage_check"]
+__all__ = ["binomial_interval", "coverage_interval", "u_ratio_interval", "CoverageCheck", "coverage_check"]
 
 
 def binomial_interval(n: int, p: float = 0.95, level: float = 0.99) -> tuple:
@@ -29,6 +40,30 @@ def binomial_interval(n: int, p: float = 0.95, level: float = 0.99) -> tuple:
         raise InputError(f"need at least one machine, got {n!r}")
     a = (1.0 - level) / 2.0
     return float(_binom_quantile(a, n, p) / n), float(_binom_quantile(1.0 - a, n, p) / n)
+
+
+def coverage_interval(p, level: float = 0.99) -> tuple:
+    """Central ``level`` interval of the fraction of successes of independent Bernoulli(p_i), the
+    Poisson-binomial distribution, for ``p`` (N,) the claimed probabilities: (lo, hi). Equal p_i
+    give :func:`binomial_interval`'s ends (the same function); otherwise the probability
+    mass function by the exact recursion over the trials, O(N^2)."""
+    ps = np.asarray(p, dtype=float).ravel()
+    if ps.size == 0:
+        raise InputError("need at least one machine, got 0")
+    if not np.all((ps >= 0.0) & (ps <= 1.0)):
+        raise InputError(f"claimed probabilities must lie in [0, 1], got {ps[~((ps >= 0) & (ps <= 1))][:3]}")
+    if np.all(ps == ps[0]):
+        return binomial_interval(int(ps.size), float(ps[0]), level)
+    pmf = np.zeros(ps.size + 1)
+    pmf[0] = 1.0
+    for k, pk in enumerate(ps):
+        head = pmf[: k + 2].copy()
+        pmf[1: k + 2] = head[1:] * (1.0 - pk) + head[:-1] * pk
+        pmf[0] = head[0] * (1.0 - pk)
+    cdf = np.cumsum(pmf)
+    a = (1.0 - level) / 2.0
+    quantile = lambda q: int(np.argmax(cdf >= q)) if cdf[-1] >= q else ps.size  # noqa: E731
+    return float(quantile(a) / ps.size), float(quantile(1.0 - a) / ps.size)
 
 
 def _binom_quantile(q: float, n: int, p: float) -> int:
@@ -53,7 +88,8 @@ def u_ratio_interval(ratio: float, n: int, level: float = 0.99) -> tuple:
 @dataclasses.dataclass(frozen=True, eq=False)
 class CoverageCheck:
     """One task in one state: ``en`` (N,) the E_n values, ``fraction_within`` |E_n| <= 1,
-    ``interval99`` the binomial 99 % interval about 0.95, ``passed``."""
+    ``claimed`` (N,) the probabilities the statements claim for +-U, ``interval99`` the 99 %
+    interval of the fraction if they are right (:func:`coverage_interval`), ``passed``."""
 
     task: str
     state: str
@@ -61,6 +97,7 @@ class CoverageCheck:
     fraction_within: float
     interval99: tuple
     passed: bool
+    claimed: np.ndarray
 
     @property
     def machines(self) -> int:
@@ -75,20 +112,26 @@ class CoverageCheck:
         return {"task": self.task, "state": self.state, "machines": self.machines,
                 "u_ratio": self.u_ratio, "u_ratio_interval99": list(u_ratio_interval(self.u_ratio, self.machines)),
                 "fraction_within": self.fraction_within, "interval99": list(self.interval99),
+                "claimed_coverage_mean": float(np.mean(self.claimed)),
                 "passed": self.passed, "en_max": float(np.max(np.abs(self.en))),
                 "en_rms": float(np.sqrt(np.mean(self.en ** 2))),
                 "fraction_within_half_U": float(np.mean(np.abs(self.en) <= 0.5)), "en": self.en.tolist()}
 
 
-def coverage_check(task: str, state: str, measured, true, expanded_u, *, p: float = 0.95,
+def coverage_check(task: str, state: str, measured, true, expanded_u, *, p=0.95,
                    level: float = 0.99) -> CoverageCheck:
-    """The check for measured and true values (N,) m and expanded uncertainties (N,) m."""
+    """The check for measured and true values (N,) m and expanded uncertainties (N,) m, whose
+    statements claim the probabilities ``p`` for +-U (a scalar for all, or (N,); module
+    docstring)."""
     m, t, u = (np.asarray(x, dtype=float).ravel() for x in (measured, true, expanded_u))
     if not (m.shape == t.shape == u.shape) or m.size == 0:
         raise InputError("coverage check: need equally many measured values, true values and uncertainties")
     if np.any(~(u > 0)):
         raise InputError("coverage check: every expanded uncertainty must be > 0")
+    claimed = np.broadcast_to(np.asarray(p, dtype=float), m.shape) if np.ndim(p) == 0 else np.asarray(p, float)
+    if claimed.shape != m.shape:
+        raise InputError(f"coverage check: need one claimed probability or {m.size}, got {claimed.size}")
     en = (m - t) / u
     frac = float(np.mean(np.abs(en) <= 1.0))
-    lo, hi = binomial_interval(m.size, p, level)
-    return CoverageCheck(task, state, en, frac, (lo, hi), bool(lo <= frac <= hi))
+    lo, hi = coverage_interval(claimed, level)
+    return CoverageCheck(task, state, en, frac, (lo, hi), bool(lo <= frac <= hi), np.array(claimed))

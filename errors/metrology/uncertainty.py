@@ -9,6 +9,12 @@ uncertainty u = s(E), U = 2 u (k = 2) and the probabilistically symmetric 95 % c
 interval of the measurand, ``[y_meas - e_hi, y_meas - e_lo]`` with e_lo, e_hi the 2.5 % and
 97.5 % quantiles of E (S1 §7.7); the estimate is the measured value less the mean error.
 
+What U claims: ``coverage_probability``, the fraction of the trials' errors within U of their
+mean, the probability that the interval estimate +- U holds the true value under the
+distribution the virtual CMM computed. A k = 2 statement is not a 95 % one: for a normal
+output it is P(|z| <= 2) = 0.9545, and for a sum of a few uniform effects more. The E_n check
+(:mod:`.coverage`) tests the fraction of machines within +-U against this probability.
+
 Stopping: a fixed number of trials, or the adaptive procedure of S1 §7.9 (as
 :func:`errors.montecarlo.adaptive_monte_carlo`, for one scalar): blocks of ``block`` trials;
 after each block h >= 2 the standard deviations of the h block values of the mean, u, e_lo and
@@ -43,7 +49,8 @@ class TaskUncertainty:
     value : the estimate (measured value less the mean error; the task's nominal value if nothing
     was measured) · measured : the measured value or None · mean_error, u, U (k = 2) ·
     interval : (2,) the 95 % coverage interval · error_quantiles : (2,) e_lo, e_hi · trials,
-    blocks, converged (the adaptive rule met; True for a fixed run), n_dig.
+    blocks, converged (the adaptive rule met; True for a fixed run), n_dig · coverage_probability :
+    the fraction of the trials' errors within U of the mean error (module docstring).
     """
 
     task: str
@@ -60,6 +67,7 @@ class TaskUncertainty:
     blocks: int
     converged: bool
     n_dig: int
+    coverage_probability: float
 
     def to_dict(self) -> dict:
         """JSON (SI): ``task``, ``value_m``, ``u_m``, ``U_k2_m``, ``interval_m``, ``trials`` and the rest."""
@@ -67,7 +75,8 @@ class TaskUncertainty:
                 "true_value_m": self.true_value, "mean_error_m": self.mean_error, "u_m": self.u,
                 "U_k2_m": self.U, "interval_m": list(self.interval),
                 "error_quantiles_m": list(self.error_quantiles), "trials": self.trials, "blocks": self.blocks,
-                "converged": self.converged, "n_dig": self.n_dig}
+                "converged": self.converged, "n_dig": self.n_dig,
+                "coverage_probability_of_U": self.coverage_probability}
 
 
 def task_errors(task: Task, knowledge: MachineKnowledge, probe: ProbeSpec, rng: np.random.Generator,
@@ -85,6 +94,11 @@ def touch_motion(task: Task, knowledge: MachineKnowledge, probe: ProbeSpec) -> n
     """The motors' directions of motion (n, 3) at the task's touches: from each probing move's start
     to its recorded centre (:meth:`~.knowledge.MachineKnowledge.motor_motion`)."""
     return knowledge.motor_motion(task.plan.start_centres(probe), task.plan.recorded_centres(probe))
+
+
+def _within(e, mean: float, big_u: float) -> int:
+    """How many errors lie within ``big_u`` of ``mean``."""
+    return int(np.count_nonzero(np.abs(e - mean) <= big_u))
 
 
 def _stats(e, p):
@@ -112,12 +126,14 @@ def task_uncertainty(task: Task, knowledge: MachineKnowledge, probe: ProbeSpec, 
         e = task_errors(task, knowledge, probe, rng, int(trials), readings, motion)
         mean, u, lo, hi = _stats(e, p)
         h, converged, total = 1, True, int(trials)
+        blocks = [e]
     else:
-        sums, hist, total, h, converged = np.zeros(2), [], 0, 0, False
+        sums, hist, total, h, converged, blocks = np.zeros(2), [], 0, 0, False, []
         max_blocks = int(max_trials) // int(block)
         while h < max_blocks:
             e = task_errors(task, knowledge, probe, rng, int(block), readings, motion)
             hist.append(_stats(e, p))
+            blocks.append(e)
             sums += [np.sum(e), np.sum(e * e)]
             total += len(e)
             h += 1
@@ -133,9 +149,11 @@ def task_uncertainty(task: Task, knowledge: MachineKnowledge, probe: ProbeSpec, 
         mean = sums[0] / total
         u = math.sqrt(max((sums[1] - sums[0] ** 2 / total) / (total - 1), 0.0))
         lo, hi = (float(v) for v in np.mean(np.array(hist), axis=0)[2:])
+    within = sum(_within(e, mean, 2.0 * u) for e in blocks)
     y_meas = task.true_value + mean if measured is None else float(measured)
     return TaskUncertainty(task=task.kind, state=knowledge.state, value=float(y_meas - mean),
                            measured=None if measured is None else float(measured), true_value=task.true_value,
                            mean_error=float(mean), u=float(u), U=2.0 * float(u),
                            interval=(float(y_meas - hi), float(y_meas - lo)), error_quantiles=(float(lo), float(hi)),
-                           trials=int(total), blocks=int(h), converged=bool(converged), n_dig=int(n_dig))
+                           trials=int(total), blocks=int(h), converged=bool(converged), n_dig=int(n_dig),
+                           coverage_probability=within / int(total))

@@ -18,8 +18,11 @@ h >= 0 per motor and machine along each motor's motion, its mean corrected (the 
 measured value less the virtual CMM's mean error), its spread in U.
 
 ``E_n = (estimate - true) / U``; :func:`errors.metrology.coverage_check` asks that the fraction
-with |E_n| <= 1 lie in the binomial 99 % interval about 0.95. :meth:`EnCoverage.rescaled`
-repeats the check with every U scaled (U / 2 must fail).
+with |E_n| <= 1 lie in the 99 % interval of the count the statements claim: each U's own
+probability of holding the true value (its Monte Carlo's fraction within U,
+:attr:`errors.metrology.TaskUncertainty.coverage_probability`; 0.9545 for a normal output,
+not 0.95: :mod:`errors.metrology.coverage` says why). :meth:`EnCoverage.rescaled` repeats the
+check with every U scaled and the claims kept (U / 2 must fail).
 """
 
 from __future__ import annotations
@@ -67,9 +70,10 @@ def validation_tasks(g: Geometry) -> tuple:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class EnCoverage:
-    """The coverage check's data and verdicts (SI): per (task, state) the estimates, true values
-    and expanded uncertainties over the machines (``values``: {(task, state): (est, true, U)}),
-    the ``checks`` (errors.metrology.CoverageCheck), ``settings`` and ``wall_seconds``."""
+    """The coverage check's data and verdicts (SI): per (task, state) the estimates, true values,
+    expanded uncertainties and the probabilities their statements claim, over the machines
+    (``values``: {(task, state): (est, true, U, claimed)}), the ``checks``
+    (errors.metrology.CoverageCheck), ``settings`` and ``wall_seconds``."""
 
     values: dict
     checks: tuple
@@ -82,8 +86,10 @@ class EnCoverage:
         return all(c.passed for c in self.checks)
 
     def rescaled(self, factor: float) -> "EnCoverage":
-        """The same measurements checked with every U multiplied by ``factor``."""
-        checks = tuple(coverage_check(t, s, est, true, factor * u) for (t, s), (est, true, u) in self.values.items())
+        """The same measurements checked with every U multiplied by ``factor`` (the statements' claimed
+        probabilities kept: a U scaled by mistake still claims them)."""
+        checks = tuple(coverage_check(t, s, est, true, factor * u, p=claimed)
+                       for (t, s), (est, true, u, claimed) in self.values.items())
         return dataclasses.replace(self, checks=checks, scale=self.scale * factor)
 
     def to_dict(self) -> dict:
@@ -155,12 +161,13 @@ class _Pending:
                 if self.progress is not None:
                     self.progress(k + 1, len(self.pairs))
         true = {task.kind: task.true_value for task in tasks}
-        rows = {(task.kind, s): ([], [], []) for task in tasks for s in job.states}
+        rows = {(task.kind, s): ([], [], [], []) for task in tasks for s in job.states}
         for out in results:
-            for (kind, state), (value, mean_error, big_u) in out.items():
+            for (kind, state), (value, mean_error, big_u, claimed) in out.items():
                 if state == "nominal":
-                    mean_error, big_u = u_nominal[kind].mean_error, u_nominal[kind].U
-                for col, v in zip(rows[(kind, state)], (value - mean_error, true[kind], big_u)):
+                    nominal = u_nominal[kind]
+                    mean_error, big_u, claimed = nominal.mean_error, nominal.U, nominal.coverage_probability
+                for col, v in zip(rows[(kind, state)], (value - mean_error, true[kind], big_u, claimed)):
                     col.append(v)
         data = {key: tuple(np.array(v) for v in cols) for key, cols in rows.items()}
         settings = {**self.settings, "trials_nominal": {k: v.trials for k, v in u_nominal.items()},
@@ -185,8 +192,9 @@ class _Job:
 def coverage_task(seeds: tuple, job: _Job) -> dict:
     """One machine of :func:`en_coverage` (a task for :func:`sim.executor`): drawn with
     ``seeds[0]``, its noise, calibration and Monte Carlo from ``seeds[1]``; returns
-    ``{(task kind, state): (measured value, mean error, U)}`` (the uncalibrated state's mean
-    error and U are the caller's, shared by every machine: NaN here)."""
+    ``{(task kind, state): (measured value, mean error, U, the probability U claims)}`` (the
+    uncalibrated state's mean error, U and claim are the caller's, shared by every machine: NaN
+    here)."""
     g = job.nominal
     t = g.error_table(job.values)
     u = t.standard_uncertainty  # the one epsilon -> sigma rule
@@ -213,10 +221,10 @@ def coverage_task(seeds: tuple, job: _Job) -> dict:
         for task, touches in zip(job.tasks, measured):
             value = float(task.value(np.array([t.centre for t in touches]), prober.probe))
             if state == "nominal":
-                out[(task.kind, state)] = (value, np.nan, np.nan)
+                out[(task.kind, state)] = (value, np.nan, np.nan, np.nan)
             else:
                 unc = task_uncertainty(task, know, g.probe, rng, trials=job.trials)
-                out[(task.kind, state)] = (value, unc.mean_error, unc.U)
+                out[(task.kind, state)] = (value, unc.mean_error, unc.U, unc.coverage_probability)
     return out
 
 
@@ -228,8 +236,9 @@ def reduced_en_coverage(geometry: Geometry, *, machines: int = REDUCED_MACHINES,
     state only: a calibrated machine costs a calibration on the twin, about 1 s, against 0.03 s
     for its 36 touches), with fixed Monte Carlo runs (``nominal_trials`` per task for the
     shared uncalibrated U, ``trials`` per calibrated machine and task). With 20 machines the
-    binomial 99 % interval is [0.80, 1.00]: a task with the right U passes with probability
-    0.997, one with its uncertainty halved (coverage about 0.68) with probability 0.18; it does
+    99 % interval is [0.80, 1.00] for a claim of 0.95 or 0.9545: a task with the right U passes
+    with probability 0.997-0.998, one with its uncertainty halved (coverage about 0.68) with
+    probability 0.19; it does
     not see a 20 % error: the full check is
     ``tetracmm uncertainty --validate --machines 200``. ``executor``, ``progress`` and ``wait``
     as :func:`en_coverage`'s."""
