@@ -179,3 +179,47 @@ def test_the_full_calibration_takes_its_identification():
     assert rep.to_dict()["identified_with"] == FUSED_RESIDUALS[True]
     with pytest.raises(CalibrationInputError, match="identification"):
         full_calibration(_machine(5), identification="best")
+
+
+
+def _parameter_error_per_dof(machine, cal, approach):
+    """(estimate - truth)' C^-1 (estimate - truth) / 21: the truth the 21 parameters that fit this
+    machine's noise-free readings at 120 poses, each approached as the calibration's were."""
+    from errors.calibration import CalibrationData, calibrate
+    from sim.calibration import pose_pool
+
+    z = pose_pool(NOMINAL, 120, np.random.default_rng(12345))
+    r = machine.run(z, noise=False, approach=approach)
+    truth = calibrate(NOMINAL, CalibrationData(r.encoders, r.lasers, r.tip, 1e-6, 1e-6), bore_offsets=True).vector
+    d = cal.vector - truth
+    return float(d @ np.linalg.solve(cal.covariance, d)) / 21
+
+
+def test_a_unidirectional_calibration_absorbs_the_backlash_lag():
+    """The full calibration on the MuJoCo twin of four design machines, drawn as the E_n check draws
+    them (its seed 7). Each pose approached from its last move, the motors' backlash lag (~0.2 nm,
+    the size of the averaged laser noise) changes sign from pose to pose, which the model does not
+    hold: the parameters' errors exceed their covariance (the sum over the machines of
+    d' C^-1 d, chi-square with 84 degrees of freedom if C were right, lies above its 99.9 % band).
+    Every pose approached upward, the lag is one constant per motor that the pivots absorb, and the
+    sum lies inside the band. The kinematic stand-in has no backlash and refuses a bad approach."""
+    from errors import chi2_ppf
+    from sim import Perturbation
+    from sim.calibration import SimMachine
+    from sim.executor import task_seeds
+    from sim.seeding import independent_seeds
+
+    total = {None: 0.0, 1: 0.0}
+    for draw_seed, rest in task_seeds(7, 4, 1553):
+        _, cal_seed, _ = independent_seeds(rest, 3, 1553)
+        pert = Perturbation.draw(NOMINAL, "design", seed=draw_seed)
+        for approach in total:
+            machine = SimMachine(NOMINAL, pert, seed=cal_seed)
+            cal, _ = full_calibration(machine, poses=60, repeats=10, rng=np.random.default_rng(cal_seed),
+                                      approach=approach)
+            total[approach] += 21 * _parameter_error_per_dof(machine, cal, approach)
+    lo, hi = chi2_ppf(0.0005, 84), chi2_ppf(0.9995, 84)
+    assert lo <= total[1] <= hi, total
+    assert total[None] > hi, total
+    with pytest.raises(CalibrationInputError, match="approach"):
+        _machine(1).run(np.zeros((1, 3)), approach=0)

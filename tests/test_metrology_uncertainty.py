@@ -103,6 +103,27 @@ def test_the_backlash_lag_is_half_normal_along_each_motors_motion():
         know.point_errors(pts, down, np.random.default_rng(6), 3, motion=np.ones((3, 3)))
 
 
+def test_a_unidirectional_calibrations_geometry_holds_the_upward_lag():
+    """backlash_reference +1 (every calibration pose approached upward): a touch moving up has no lag
+    error left, one moving down lags by 2h, twice the unreferenced lag of the same draw; the same
+    draws otherwise (the same rng). A reference other than 0 / +-1 is refused."""
+    sb = 2e-7
+    kw = dict(sigma_laser=0.0, sigma_encoder=0.0, sigma_pretravel=0.0, sigma_backlash=sb)
+    plain = MachineKnowledge.from_calibration(G, np.zeros((21, 21)), **kw)
+    upward = MachineKnowledge.from_calibration(G, np.zeros((21, 21)), backlash_reference=1, **kw)
+    assert upward.to_dict()["backlash_reference"] == 1.0 and plain.backlash_reference == 0.0
+    pts = C + np.array([[0.02, 0.01, -0.03], [-0.01, 0.02, -0.02]])
+    down = np.tile([0, 0, -1.0], (2, 1))
+    up_moves = upward.point_errors(pts, -down, np.random.default_rng(3), 500)
+    assert np.max(np.abs(up_moves)) <= 1e-15
+    e_plain = plain.point_errors(pts, down, np.random.default_rng(3), 500)
+    e_up = upward.point_errors(pts, down, np.random.default_rng(3), 500)
+    assert np.max(np.abs(e_plain)) > 1e-8
+    assert np.allclose(e_up, 2 * e_plain, rtol=0, atol=1e-5 * sb)  # to second order in h / L
+    with pytest.raises(InputError, match="backlash_reference"):
+        MachineKnowledge.from_calibration(G, np.zeros((21, 21)), backlash_reference=0.5, **kw)
+
+
 def test_a_tasks_backlash_signs_come_from_its_probing_moves():
     """A plane probed downwards: every motor moves down at every touch; a bidirectional distance:
     the two touches move the motors opposite ways; the mean error holds the mean lag (the

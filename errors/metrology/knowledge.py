@@ -53,6 +53,16 @@ zero-mean per-reading noise of rms u(em) in its place leaves the mean lag uncorr
 the sphere's diameter, -0.56 um with the actual values, 0.06 u) and averages the lag down
 over touches where it is common (the plane's, all approached downwards).
 
+A calibration sees the lag too. Posed with each motor arriving from its last move, its encoder
+readings carry +-h from pose to pose, which its model does not hold: for the design values
+(lasers read to 0.07 nm after averaging) the laser residuals were 1.2-2.4 times their noise and
+the parameters' errors twice their covariance (a Mahalanobis distance per parameter of 2.4 over
+10 machines). Posed with every pose approached from one side (unidirectional positioning,
+``sim.calibration.full_calibration(approach=+1)``), the lag is one constant offset per motor
+along its path, which the pivots' positions absorb exactly (0.88). The calibrated geometry then holds the lag of
+that side: ``backlash_reference`` +1, and a touch moving along s lags by (s - 1) h, 0 upward
+and 2h downward.
+
 The inputs are drawn with these standard deviations from the Table 1 column's
 ``distribution`` (:func:`kinematics.draw_errors`: normal, or uniform on +- sqrt(3) sigma) in
 the nominal state, whose covariance is diagonal; the calibrated state's parameters (a least
@@ -107,6 +117,10 @@ class MachineKnowledge:
     sigma_laser, sigma_encoder : m   random part of each reading
     sigma_backlash : m           the backlash lag's systematic draw: h = |x| per motor and machine,
                                  x of this standard deviation; the lag is h along the motion
+    backlash_reference : 0, +1 or -1   the direction of motion whose lag the geometry already holds:
+                                 0 none (the nominal geometry), +1 / -1 a calibration whose poses were
+                                 all approached upward / downward (its pivot heights absorbed -h / +h);
+                                 the lag at a touch moving along s is then (s - reference) h
     sigma_pretravel : m          pre-travel variation per touch (along the approach)
     sigma_ball : m               systematic ball-centre offset per axis
     sigma_common_length : m      systematic length error common to the three lasers
@@ -127,6 +141,7 @@ class MachineKnowledge:
     state: str = "nominal"
     label: str = ""
     distribution: str = "normal"
+    backlash_reference: float = 0.0
 
     def __post_init__(self):
         cov = np.array(self.covariance, dtype=float)
@@ -146,6 +161,9 @@ class MachineKnowledge:
                 raise InputError(f"{k} must be finite and >= 0, got {v}")
         if self.state not in STATES:
             raise InputError(f"state must be one of {STATES}, got {self.state!r}")
+        if self.backlash_reference not in (0, 1, -1):
+            raise InputError(f"backlash_reference must be 0, +1 or -1, got {self.backlash_reference!r}")
+        object.__setattr__(self, "backlash_reference", float(self.backlash_reference))
         if self.distribution not in DISTRIBUTIONS:
             raise InputError(f"distribution must be one of {DISTRIBUTIONS}, got {self.distribution!r}")
         diagonal = not np.any(cov - np.diag(np.diag(cov)))
@@ -185,12 +203,14 @@ class MachineKnowledge:
 
     @classmethod
     def from_calibration(cls, geometry: Geometry, covariance, *, sigma_laser: float, sigma_encoder: float,
-                         sigma_pretravel: float, sigma_backlash: float = 0.0,
+                         sigma_pretravel: float, sigma_backlash: float = 0.0, backlash_reference: float = 0.0,
                          label: str = "calibrated") -> "MachineKnowledge":
         """A calibrated machine: its geometry and the calibration's parameter covariance (21, 21); the
-        encoders' terms as :func:`backlash_sigmas` gives them."""
+        encoders' terms as :func:`backlash_sigmas` gives them; ``backlash_reference`` the direction
+        every calibration pose was approached from (0: each from its last move)."""
         return cls(geometry, np.asarray(covariance, float), sigma_laser=sigma_laser, sigma_encoder=sigma_encoder,
-                   sigma_pretravel=sigma_pretravel, sigma_backlash=sigma_backlash, state="calibrated", label=label)
+                   sigma_pretravel=sigma_pretravel, sigma_backlash=sigma_backlash, state="calibrated", label=label,
+                   backlash_reference=backlash_reference)
 
     def to_dict(self) -> dict:
         return {"state": self.state, "label": self.label, "parameters": list(GEOMETRY_PARAMETER_NAMES),
@@ -198,6 +218,7 @@ class MachineKnowledge:
                 "sigma_laser_m": self.sigma_laser, "sigma_encoder_m": self.sigma_encoder,
                 "sigma_pretravel_m": self.sigma_pretravel, "sigma_ball_m": self.sigma_ball,
                 "sigma_common_length_m": self.sigma_common_length, "sigma_backlash_m": self.sigma_backlash,
+                "backlash_reference": self.backlash_reference,
                 "distribution": self.distribution}
 
     # ---- sampling -----------------------------------------------------------------------------
@@ -243,8 +264,10 @@ class MachineKnowledge:
         motor = unit((m, n, 3))
         motor *= self.sigma_encoder
         np.subtract(z, motor, out=motor)  # z - sigma_encoder N
-        if self.sigma_backlash:  # h: one per motor and machine, >= 0; the pivot lags its encoder by s h
-            motor -= s * (self.sigma_backlash * np.abs(unit((m, 1, 3))))
+        if self.sigma_backlash:  # h: one per motor and machine, >= 0; the pivot lags its encoder by s h,
+            # less the lag the geometry holds (backlash_reference)
+            lag_sign = s if self.backlash_reference == 0.0 else s - self.backlash_reference
+            motor -= lag_sign * (self.sigma_backlash * np.abs(unit((m, 1, 3))))
         reading = unit((m, n, 3))
         reading *= self.sigma_laser
         np.subtract(r, reading, out=reading)  # r - sigma_laser N

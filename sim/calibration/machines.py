@@ -73,7 +73,10 @@ class TruthMachine(Protocol):
     sigma_encoder: float    # m, random part of an encoder reading
     ball_o: np.ndarray      # (3,) m, true centre of the reference ball O
 
-    def run(self, motors, *, noise: bool = True) -> Readings: ...
+    def run(self, motors, *, noise: bool = True, approach=None) -> Readings:
+        """Readings at ``motors`` (n, 3), visited in order; ``approach`` +1 / -1: every configuration
+        approached upward / downward (unidirectional positioning), None: each motor from its last move."""
+        ...
 
     def cmm(self, points) -> np.ndarray: ...
 
@@ -130,7 +133,10 @@ class KinematicMachine:
         """The true 21 parameters (errors.calibration order)."""
         return geometry_vector(self.truth)
 
-    def run(self, motors, *, noise: bool = True) -> Readings:
+    def run(self, motors, *, noise: bool = True, approach=None) -> Readings:
+        """As :class:`TruthMachine`'s; this machine has no backlash, so ``approach`` changes nothing."""
+        if approach not in (None, 1, -1):
+            raise CalibrationInputError(f"approach must be None, +1 or -1, got {approach!r}")
         z = np.asarray(motors, dtype=float)
         pose = forward(self.truth, z, strict=False, check_limits=False)
         if not np.all(pose.ok):
@@ -190,8 +196,10 @@ class SimMachine:
         draw_seed, noise_seed = independent_seeds(int(rng.integers(2 ** 31)), 2)
         return cls(nominal, Perturbation.draw(nominal, values, seed=draw_seed, **kw), seed=noise_seed, rng=rng)
 
-    def run(self, motors, *, noise: bool = True) -> Readings:
-        q = self.vm.measure(np.atleast_2d(motors), random=noise)
+    def run(self, motors, *, noise: bool = True, approach=None) -> Readings:
+        """As :class:`TruthMachine`'s: the virtual machine's quasi-static runs, its backlash gaps at
+        the side ``approach`` gives (:meth:`sim.machine.VirtualMachine.measure`)."""
+        q = self.vm.measure(np.atleast_2d(motors), random=noise, approach=approach)
         legs = q.pivots_true - q.tip_true[:, None, :]
         axes = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
         ball = lambda kind: np.stack([q.balls[f"ball_{kind}_{leg}"] for leg in "abc"], axis=1)  # noqa: E731

@@ -212,18 +212,21 @@ def _angles_with_sigma(lines):
 
 # ---- the full calibration and the evaluation ------------------------------------------------
 def calibration_data(machine: TruthMachine, *, poses: int = 40, pool: int = 400, prior: Geometry | None = None,
-                     rng: np.random.Generator | None = None, repeats: int = 1):
+                     rng: np.random.Generator | None = None, repeats: int = 1, approach=None):
     """The full calibration's measurements: ``poses`` configurations chosen from a random pool of
     ``pool`` by D-optimal selection (:func:`errors.calibration.select_poses`), the sensors read
     ``repeats`` times (averaged; their sigmas divided by sqrt(repeats)) and the CMM's tip.
-    Returns ``(CalibrationData, motors)``."""
+    ``approach`` +1 / -1: every pose approached upward / downward (unidirectional positioning:
+    the motors' backlash lag is then one constant offset per motor, which the pivots' heights
+    absorb exactly); None: each motor from its last move, the lag's sign changing from pose to
+    pose, which the identification's model does not hold. Returns ``(CalibrationData, motors)``."""
     if poses < 4 or pool < poses:
         raise CalibrationInputError(f"need 4 <= poses <= pool, got poses={poses}, pool={pool}")
     rng = np.random.default_rng(0) if rng is None else rng
     g0 = machine.nominal if prior is None else prior
     cand = pose_pool(machine.nominal, pool, rng)
     z = cand[select_poses(g0, cand, poses, sigma_cmm=machine.sigma_cmm, sigma_laser=machine.sigma_laser)]
-    reads = [machine.run(z) for _ in range(max(1, repeats))]
+    reads = [machine.run(z, approach=approach) for _ in range(max(1, repeats))]
     enc = np.mean([r.encoders for r in reads], axis=0)
     las = np.mean([r.lasers for r in reads], axis=0)
     tip = machine.cmm(reads[0].tip)
@@ -243,19 +246,21 @@ def identify(prior: Geometry, data: CalibrationData, identification: str = "enco
 
 def full_calibration(machine: TruthMachine, *, poses: int = 40, pool: int = 400, prior: Geometry | None = None,
                      rng: np.random.Generator | None = None, repeats: int = 1, bore_offsets: bool = True,
-                     identification: str = "encoder"):
+                     identification: str = "encoder", approach=None):
     """All 21 parameters at once (errors.calibration) from ``poses`` master-CMM tips.
 
     The measurements of :func:`calibration_data`; starts from (and fixes unidentifiable
     parameters to) ``prior``, the nominal machine by default. ``bore_offsets`` also identifies
     the runner-bore offsets (Table 1's eb) as nuisance parameters; ``identification`` chooses
     the equations (:func:`identify`: the encoder-mode residuals by default, or the fused
-    residuals with or without the reference). Returns ``(Calibration, motors)``.
+    residuals with or without the reference); ``approach`` as :func:`calibration_data`'s.
+    Returns ``(Calibration, motors)``.
     """
     if identification not in IDENTIFICATIONS:
         raise CalibrationInputError(f"identification must be one of {IDENTIFICATIONS}, got {identification!r}")
     g0 = machine.nominal if prior is None else prior
-    data, z = calibration_data(machine, poses=poses, pool=pool, prior=prior, rng=rng, repeats=repeats)
+    data, z = calibration_data(machine, poses=poses, pool=pool, prior=prior, rng=rng, repeats=repeats,
+                               approach=approach)
     cal = identify(g0, data, identification, bore_offsets=bore_offsets)
     return dataclasses.replace(cal, geometry=cal.geometry.with_changes(
         name=f"{machine.nominal.name} (calibrated: full, {poses} poses)")), z

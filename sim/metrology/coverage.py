@@ -9,9 +9,10 @@ exact, so the true value is known, in two states:
   (:meth:`errors.metrology.MachineKnowledge.from_table`), the same for every machine, one
   virtual-CMM run per task (``nominal_trials``, or the S1 adaptive stop);
 * ``calibrated``: each machine first calibrated on the twin (the MuJoCo machine,
-  :func:`sim.calibration.full_calibration`: ``poses`` D-optimal poses, ``repeats`` readings
-  each, the master CMM), then measured with its calibrated geometry; U from its own
-  calibration's covariance (``trials`` fixed trials per machine and task).
+  :func:`sim.calibration.full_calibration`: ``poses`` D-optimal poses, each approached upward,
+  ``repeats`` readings each, the master CMM), then measured with its calibrated geometry; U
+  from its own calibration's covariance (``trials`` fixed trials per machine and task), the
+  backlash lag relative to the calibration's side (``backlash_reference`` +1).
 
 Both knowledges hold the twin's backlash as it is (:mod:`errors.metrology.knowledge`): a lag
 h >= 0 per motor and machine along each motor's motion, its mean corrected (the estimate is the
@@ -47,6 +48,9 @@ __all__ = ["validation_tasks", "EnCoverage", "en_coverage", "coverage_task", "re
            "DEFAULT_TRIALS", "REDUCED_TRIALS", "REDUCED_NOMINAL_TRIALS", "REDUCED_MACHINES", "REDUCED_STATES"]
 
 DEFAULT_TRIALS = 4000
+#: every calibration pose approached upward (unidirectional positioning: the backlash lag a constant
+#: the pivots absorb; errors.metrology.knowledge says why)
+CALIBRATION_APPROACH = 1
 #: the reduced check's Monte Carlo trials: per calibrated machine and task, per uncalibrated task
 REDUCED_TRIALS, REDUCED_NOMINAL_TRIALS = 2000, 20_000
 #: the reduced check's machines and states (:func:`reduced_en_coverage`)
@@ -123,7 +127,7 @@ def en_coverage(nominal: Geometry, *, machines: int = 200, values: str = "actual
                 "tasks": [task.to_dict() for task in tasks], "trials_calibrated": trials,
                 "trials_nominal": nominal_trials, "calibration_poses": poses, "calibration_repeats": repeats,
                 "calibration": "full 21-parameter calibration on the MuJoCo twin (sim.calibration.full_calibration, "
-                "the master CMM)",
+                "the master CMM), every pose approached upward",
                 "seeds": "per machine, spawned from the seed (sim.executor.task_seeds(seed, machines, 1553))",
                 "executor": "this process" if executor is None else executor.describe()}
     pending = _Pending(job, pairs, futures, seed, nominal_trials, uncertainty_scale, settings, progress, t0)
@@ -209,10 +213,10 @@ def coverage_task(seeds: tuple, job: _Job) -> dict:
         else:
             machine = SimMachine(g, pert, seed=cal_seed)
             cal, _ = full_calibration(machine, poses=job.poses, repeats=job.repeats,
-                                      rng=np.random.default_rng(cal_seed))
+                                      rng=np.random.default_rng(cal_seed), approach=CALIBRATION_APPROACH)
             measuring = cal.geometry
             know = MachineKnowledge.from_calibration(measuring, cal.covariance, sigma_laser=machine.sigma_laser,
-                                                     sigma_pretravel=u(t.ep),
+                                                     sigma_pretravel=u(t.ep), backlash_reference=CALIBRATION_APPROACH,
                                                      **backlash_sigmas(u(t.em), pert.random_share["em"]))
             rng = np.random.default_rng(independent_seeds(mc_seed, 1, si)[0])
         prober = Prober(g, shapes, perturbation=pert, measuring=measuring, pretravel_sigma=u(t.ep),
