@@ -13,10 +13,11 @@ sums over the trials in trial order (as numpy's reduction over axis 0), two pass
 (mean, then centred moments), the reference's Mahalanobis form, and the quantiles of
 ``numpy.quantile`` (``linear``) and ``inverted_cdf`` -- the exact order statistics, found by
 selection: one pass collects each tail beyond a threshold put where a normal distribution
-would have twice the tail's probability, and the order statistics are selected among those
-candidates (a few hundred values); if the candidates do not reach the wanted rank (a far
-from normal distribution) the rank is selected among all values instead. Either way the
-answer is the same order statistic.
+would have 1.5 times the tail's probability (a coordinate's two tails in one row, split
+after), and the order statistics are selected among those candidates (a few hundred values,
+branch-free Lomuto rounds); if the candidates do not reach the wanted rank (a far from normal
+distribution) the rank is selected among all values instead. Either way the answer is the
+same order statistic.
 """
 
 from __future__ import annotations
@@ -74,6 +75,46 @@ def _select(a, n, k):
 
 
 @nb.njit(**_OPTS)
+def _select_lomuto(a, n, k):
+    """:func:`_select`'s answer (and partial order), faster on distinct values: branch-free
+    Lomuto rounds (the comparison feeds an index, not a branch the data would mispredict),
+    finished by :func:`_select` on the last few values or after a poor split (ties)."""
+    lo, hi = 0, n - 1
+    while hi - lo > 16:
+        mid = (lo + hi) >> 1
+        x, y, z = a[lo], a[mid], a[hi]  # the median of three to a[hi]
+        if (x <= y) == (y <= z):
+            a[mid], a[hi] = z, y
+        elif (y <= x) == (x <= z):
+            a[lo], a[hi] = z, x
+        piv = a[hi]
+        j = lo
+        for i in range(lo, hi):  # a[lo:j] < piv <= a[j:i]
+            v = a[i]
+            a[i] = a[j]
+            a[j] = v
+            j += v < piv
+        a[hi] = a[j]
+        a[j] = piv
+        if j == k:
+            return piv
+        size = hi - lo
+        if k < j:
+            hi = j - 1
+        else:
+            lo = j + 1
+        if 8 * (hi - lo) > 7 * size:
+            break
+    return _select_range(a, lo, hi, k)
+
+
+@nb.njit(**_OPTS)
+def _select_range(a, lo, hi, k):
+    """_select on a[lo:hi + 1] for the overall rank k (lo <= k <= hi)."""
+    return _select(a[lo:hi + 1], hi - lo + 1, k - lo)
+
+
+@nb.njit(**_OPTS)
 def _min_from(a, start, n):
     v = a[start]
     for i in range(start + 1, n):
@@ -93,14 +134,14 @@ def _rank(cand, ncand, offset, rank, want_next, values, ok, scratch):
     r = rank - offset
     last = r + 1 if want_next else r
     if r >= 0 and last < ncand:
-        a = _select(cand, ncand, r)
+        a = _select_lomuto(cand, ncand, r)
         return a, (_min_from(cand, r + 1, ncand) if want_next else a)
     n = 0
     for t in range(values.shape[0]):
         if ok[t]:
             scratch[n] = values[t]
             n += 1
-    a = _select(scratch, n, rank)
+    a = _select_lomuto(scratch, n, rank)
     return a, (_min_from(scratch, rank + 1, n) if want_next else a)
 
 
@@ -138,6 +179,20 @@ def _inverted_cdf_quantile(cand, ncand, offset, values, ok, n, q, scratch):
 
 
 # ---- per-point statistics -------------------------------------------------------------------
+@nb.njit(**_OPTS)
+def _split(both, n, lo, hi, low):
+    """The values of both[:n] at most lo to low, those at least hi to the front of both (in
+    place: each written behind the reads); returns their counts."""
+    nl = nh = 0
+    for i in range(n):
+        v = both[i]
+        low[nl] = v
+        nl += v <= lo
+        both[nh] = v
+        nh += v >= hi
+    return nl, nh
+
+
 @nb.njit(**_OPTS)
 def _inv3(m00, m01, m02, m10, m11, m12, m20, m21, m22):
     """kinematics.linalg.inv3 of one matrix (same operations), entries row-major."""
@@ -215,24 +270,25 @@ def _point_stats(dev, ok, k, par, ci_am, has_am, work, n_ok_out, mean, cov, m4, 
     if has_am:
         for t in range(m):
             cnt += (_maha(ci_am, x0[t], x1[t], x2[t]) <= k2) & ok[t]
-    nl0 = nl1 = nl2 = nh0 = nh1 = nh2 = nd = 0
+    # one pass: a coordinate's two tails in one row (rows 3-5), d2's upper tail in row 6 (four
+    # stores a trial instead of seven), then each row split into its low tail (rows 0-2) and,
+    # in place, its high tail. A value in both (thresholds crossed) goes to both.
+    ca, cb, cc, cd = cand[3], cand[4], cand[5], cand[6]
+    na = nb_ = nc = nd = 0
     for t in range(m):  # branch-free: every value stored, the count advanced where it belongs
         o = ok[t]
         x, y, z, d2 = x0[t], x1[t], x2[t], d2v[t]
-        cand[0, nl0] = x
-        nl0 += o & (x <= lo0)
-        cand[1, nl1] = y
-        nl1 += o & (y <= lo1)
-        cand[2, nl2] = z
-        nl2 += o & (z <= lo2)
-        cand[3, nh0] = x
-        nh0 += o & (x >= hi0)
-        cand[4, nh1] = y
-        nh1 += o & (y >= hi1)
-        cand[5, nh2] = z
-        nh2 += o & (z >= hi2)
-        cand[6, nd] = d2
+        ca[na] = x
+        na += o & ((x <= lo0) | (x >= hi0))
+        cb[nb_] = y
+        nb_ += o & ((y <= lo1) | (y >= hi1))
+        cc[nc] = z
+        nc += o & ((z <= lo2) | (z >= hi2))
+        cd[nd] = d2
         nd += o & (d2 >= t_d2)
+    nl0, nh0 = _split(ca, na, lo0, hi0, cand[0])
+    nl1, nh1 = _split(cb, nb_, lo1, hi1, cand[1])
+    nl2, nh2 = _split(cc, nc, lo2, hi2, cand[2])
     n_ok_out[k] = n
     mean[k, 0], mean[k, 1], mean[k, 2] = mu0, mu1, mu2
     cov[k, 0, 0], cov[k, 0, 1], cov[k, 0, 2] = c00, c01, c02
