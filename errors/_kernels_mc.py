@@ -218,11 +218,12 @@ def _maha(ci, x, y, z):
 
 
 @nb.njit(**_OPTS)
-def _point_stats(dev, ok, k, par, ci_am, has_am, work, n_ok_out, mean, cov, m4, low, high, kq, inside):
+def _point_stats(dev, ok, k, par, am, has_am, work, n_ok_out, mean, cov, m4, low, high, kq, inside):
     """Statistics of one point's deviations dev (3, M) with ok (M,), written at index k.
 
-    par: (q_low, q_high, z_tail_low, z_tail_high, d2_tail, p, k2_am); work: scratch of at
-    least :func:`work_size` (M) floats.
+    par: (q_low, q_high, z_tail_low, z_tail_high, d2_tail, p, k2_am); am: the point's AM
+    covariance (3, 3) (inverted here as :func:`errors.analytic.mahalanobis2` does); work:
+    scratch of at least :func:`work_size` (M) floats.
     """
     m = dev.shape[1]
     x0, x1, x2 = dev[0], dev[1], dev[2]
@@ -268,6 +269,7 @@ def _point_stats(dev, ok, k, par, ci_am, has_am, work, n_ok_out, mean, cov, m4, 
         d2v[t] = _maha(ci, x0[t] - mu0, x1[t] - mu1, x2[t] - mu2)
     cnt = 0
     if has_am:
+        ci_am = _inv3(am[0, 0], am[0, 1], am[0, 2], am[1, 0], am[1, 1], am[1, 2], am[2, 0], am[2, 1], am[2, 2])
         for t in range(m):
             cnt += (_maha(ci_am, x0[t], x1[t], x2[t]) <= k2) & ok[t]
     # one pass: a coordinate's two tails in one row (rows 3-5), d2's upper tail in row 6 (four
@@ -322,14 +324,14 @@ def one_point_chunks():
 
 
 @nb.njit(parallel=True, **_OPTS)
-def block_stats(dev, ok, par, ci_am, has_am, work, n_ok, mean, cov, m4, low, high, kq, inside):
+def block_stats(dev, ok, par, am, has_am, work, n_ok, mean, cov, m4, low, high, kq, inside):
     """Statistics of dev (n, 3, M), ok (n, M) per point (see :func:`_point_stats`).
 
     work: (threads, work_size(M)) scratch, reused across calls (fresh pages would cost
     more than the statistics), row ``numba.get_thread_id()`` for the thread at work.
     """
     for k in nb.prange(dev.shape[0]):
-        _point_stats(dev[k], ok[k], k, par, ci_am[k], has_am, work[nb.get_thread_id()], n_ok, mean,
+        _point_stats(dev[k], ok[k], k, par, am[k], has_am, work[nb.get_thread_id()], n_ok, mean,
                      cov, m4, low, high, kq, inside)
 
 
@@ -376,7 +378,7 @@ def _encoder_deviations(k, dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_prob
 
 
 @nb.njit(parallel=True, **_OPTS)
-def mc_encoder_block(dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_probe, par, ci_am, has_am, work,
+def mc_encoder_block(dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_probe, par, am, has_am, work,
                      okw, n_ok, mean, cov, m4, low, high, kq, inside):
     """One encoder-mode block: the trials dxt (N, M) (parameters first) at the n points
     p0 (n, 9), l0 (n, 3), tip0 (n, 3); piv (3, 3), ln (3,), cl (2,), bore (3, 2): the
@@ -394,7 +396,7 @@ def mc_encoder_block(dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_probe, par
         w = work[c]
         dev = w[w.shape[0] - 3 * m:].reshape((3, m))
         _encoder_deviations(k, dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_probe, dev, okw[c])
-        _point_stats(dev, okw[c], k, par, ci_am[k], has_am, w, n_ok, mean, cov, m4, low, high,
+        _point_stats(dev, okw[c], k, par, am[k], has_am, w, n_ok, mean, cov, m4, low, high,
                      kq, inside)
 
 

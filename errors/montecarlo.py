@@ -38,6 +38,7 @@ evaluation fused with the statistics.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import threading
 import warnings
@@ -183,9 +184,11 @@ def _draw_buffer(rows_total, m, rows):
     key = (rows_total, m)
     if getattr(_DRAWN, "key", None) != key:
         _DRAWN.key, _DRAWN.buf, _DRAWN.rows = key, np.zeros(key), np.zeros(0, np.int64)
-    stale = np.setdiff1d(_DRAWN.rows, rows)
-    if stale.size:
-        _DRAWN.buf[stale] = 0.0
+    last = _DRAWN.rows
+    if last.size and not np.array_equal(last, rows):
+        stale = np.setdiff1d(last, rows)
+        if stale.size:
+            _DRAWN.buf[stale] = 0.0
     _DRAWN.rows = rows
     return _DRAWN.buf
 
@@ -223,7 +226,7 @@ def _block(state, inputs, rng, m, mode, reference, p, am_cov):
         return _block_stats(dev, ok, p, am_cov)
     kern = jit.kernels("errors._kernels_mc")
     _check_mode(mode, reference)
-    par, ci_am, has_am = _kernel_parameters(p, am_cov, n)
+    par, am, has_am = _kernel_parameters(p, am_cov, n)
     work, okw = _workspace(kern, m)
     out = (np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)),
            np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
@@ -236,12 +239,12 @@ def _block(state, inputs, rng, m, mode, reference, p, am_cov):
                                   np.ascontiguousarray(state.lengths.reshape(n, 3)),
                                   np.ascontiguousarray(state.tip.reshape(n, 3)),
                                   np.zeros((3, 1)) if probe is None else probe,
-                                  probe is not None, par, ci_am, has_am, work, okw, *out)
+                                  probe is not None, par, am, has_am, work, okw, *out)
     else:
         dev, ok = _evaluate(state, inputs, rng, m, mode, reference)
         with kern.one_point_chunks():
             kern.block_stats(np.ascontiguousarray(dev.transpose(1, 2, 0)), np.ascontiguousarray(ok.T),
-                             par, ci_am, has_am, work, *out)
+                             par, am, has_am, work, *out)
     n_ok, mean, cov, m4, low, high, kq, inside = out
     with np.errstate(invalid="ignore", divide="ignore"):
         return _finish(m, n_ok, mean, cov, m4, low, high, np.sqrt(kq), inside)
@@ -270,17 +273,22 @@ _TAIL_MARGIN = 1.5
 
 
 def _kernel_parameters(p, am_cov, n):
-    """The kernels' constants: quantile levels, the tail candidates' thresholds
-    (:data:`_TAIL_MARGIN`), p, k^2 of the AM ellipsoid; and the AM covariances' inverses
-    (n, 9) as :func:`errors.analytic.mahalanobis2` forms them."""
+    """The kernels' constants: quantile levels, the tails' candidates' thresholds
+    (:data:`_TAIL_MARGIN`), p, k^2 of the AM ellipsoid; and the AM covariances (n, 3, 3), which
+    the kernels invert as :func:`errors.analytic.mahalanobis2` does (zeros without AM)."""
+    par = np.array(_kernel_constants(float(p)))
+    if am_cov is None:
+        return par, np.zeros((n, 3, 3)), False
+    am = np.ascontiguousarray(np.broadcast_to(np.asarray(am_cov, dtype=float), (n, 3, 3)))
+    return par, am, True
+
+
+@functools.lru_cache(maxsize=64)
+def _kernel_constants(p):
     q_lo, q_hi = (1 - p) / 2, (1 + p) / 2
     z = -normal_quantile(_TAIL_MARGIN * q_lo) if _TAIL_MARGIN * q_lo < 0.5 else 0.0
     d2_tail = chi2_quantile(1 - _TAIL_MARGIN * (1 - p), 3) if _TAIL_MARGIN * (1 - p) < 1 else 0.0
-    par = np.array([q_lo, q_hi, z, z, d2_tail, p, coverage_factor(p, 3) ** 2])
-    if am_cov is None:
-        return par, np.zeros((n, 9)), False
-    ci = inv3(np.broadcast_to(np.asarray(am_cov, dtype=float), (n, 3, 3)))
-    return par, np.ascontiguousarray(ci.reshape(n, 9)), True
+    return (q_lo, q_hi, z, z, d2_tail, p, coverage_factor(p, 3) ** 2)
 
 
 def _finish(m, n_ok, mean, cov, m4, low, high, k, inside):

@@ -109,11 +109,11 @@ def test_block_statistics_far_from_normal_equal_numpy(rng, dist):
     for p in (0.95, 0.6):
         with np.errstate(invalid="ignore", divide="ignore"):
             ref = mcm._block_stats(dev, ok, p, am_cov)
-        par, ci_am, has_am = mcm._kernel_parameters(p, am_cov, n)
+        par, am, has_am = mcm._kernel_parameters(p, am_cov, n)
         out = (np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)),
                np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
         kern.block_stats(np.ascontiguousarray(dev.transpose(1, 2, 0)), np.ascontiguousarray(ok.T), par,
-                         ci_am, has_am, mcm._workspace(kern, m)[0], *out)
+                         am, has_am, mcm._workspace(kern, m)[0], *out)
         assert np.array_equal(out[0], ref["n_ok"])
         for key, got in zip(("mean", "cov", "low", "high"), (out[1], out[2], out[4], out[5])):
             _close(ref[key], got)

@@ -75,10 +75,10 @@ def test_tails_split_when_the_thresholds_cross(rng):
     kern = jit.kernels("errors._kernels_mc")
     for p in (0.2, 0.95):
         ref = mcm._block_stats(dev, ok, p, None)
-        par, ci_am, has_am = mcm._kernel_parameters(p, None, n)
+        par, am, has_am = mcm._kernel_parameters(p, None, n)
         out = (np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)),
                np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
         kern.block_stats(np.ascontiguousarray(dev.transpose(1, 2, 0)), np.ascontiguousarray(ok.T), par,
-                         ci_am, has_am, mcm._workspace(kern, m)[0], *out)
+                         am, has_am, mcm._workspace(kern, m)[0], *out)
         assert np.array_equal(out[4], ref["low"]) and np.array_equal(out[5], ref["high"])
         assert np.array_equal(np.sqrt(out[6]), ref["k"])
