@@ -22,6 +22,7 @@ same order statistic.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numba as nb
@@ -32,7 +33,8 @@ from kinematics._kernels import tip_from_pivots
 
 from ._normal import GAMMA, SLOW_WORDS, ZIGGURAT_R
 
-__all__ = ["mc_encoder_block", "block_stats", "normal_rows", "work_size", "threads", "one_point_chunks"]
+__all__ = ["mc_encoder_block", "block_stats", "normal_rows", "work_size", "threads", "one_point_chunks",
+           "thread_count"]
 
 _OPTS = dict(cache=True, error_model="numpy", fastmath=False)
 
@@ -321,6 +323,17 @@ def threads() -> int:
 def one_point_chunks():
     """Context: prange hands the points out one at a time (a busy core then takes fewer)."""
     return nb.parallel_chunksize(1)
+
+
+@contextlib.contextmanager
+def thread_count(n: int):
+    """Context: this thread's parallel kernels run on n threads (numba's count is per thread)."""
+    old = nb.get_num_threads()
+    nb.set_num_threads(max(1, min(int(n), threads())))
+    try:
+        yield
+    finally:
+        nb.set_num_threads(old)
 
 
 @nb.njit(parallel=True, **_OPTS)

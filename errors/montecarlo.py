@@ -40,7 +40,9 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 import threading
+import time
 import warnings
 
 import numpy as np
@@ -230,24 +232,63 @@ def _block(state, inputs, rng, m, mode, reference, p, am_cov):
     work, okw = _workspace(kern, m)
     out = (np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)),
            np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
-    if mode == "encoder" and not np.any(inputs.epsilon[INDEX.thermal]):  # the kernel: no thermal terms
-        dxt, probe = _draws(inputs, rng, m)
-        if np.any(inputs.epsilon[INDEX.components]):
-            dxt = np.ascontiguousarray(fold_components(state.geometry, dxt.T).T)
-        with kern.one_point_chunks():
-            kern.mc_encoder_block(dxt, *_ROWS, np.ascontiguousarray(state.pivots.reshape(n, 9)),
-                                  np.ascontiguousarray(state.lengths.reshape(n, 3)),
-                                  np.ascontiguousarray(state.tip.reshape(n, 3)),
-                                  np.zeros((3, 1)) if probe is None else probe,
-                                  probe is not None, par, am, has_am, work, okw, *out)
-    else:
-        dev, ok = _evaluate(state, inputs, rng, m, mode, reference)
-        with kern.one_point_chunks():
-            kern.block_stats(np.ascontiguousarray(dev.transpose(1, 2, 0)), np.ascontiguousarray(ok.T),
-                             par, am, has_am, work, *out)
+    with kern.thread_count(_free_threads(kern.threads())):
+        if mode == "encoder" and not np.any(inputs.epsilon[INDEX.thermal]):  # the kernel: no thermal terms
+            dxt, probe = _draws(inputs, rng, m)
+            if np.any(inputs.epsilon[INDEX.components]):
+                dxt = np.ascontiguousarray(fold_components(state.geometry, dxt.T).T)
+            with kern.one_point_chunks():
+                kern.mc_encoder_block(dxt, *_ROWS, np.ascontiguousarray(state.pivots.reshape(n, 9)),
+                                      np.ascontiguousarray(state.lengths.reshape(n, 3)),
+                                      np.ascontiguousarray(state.tip.reshape(n, 3)),
+                                      np.zeros((3, 1)) if probe is None else probe,
+                                      probe is not None, par, am, has_am, work, okw, *out)
+        else:
+            dev, ok = _evaluate(state, inputs, rng, m, mode, reference)
+            with kern.one_point_chunks():
+                kern.block_stats(np.ascontiguousarray(dev.transpose(1, 2, 0)), np.ascontiguousarray(ok.T),
+                                 par, am, has_am, work, *out)
     n_ok, mean, cov, m4, low, high, kq, inside = out
     with np.errstate(invalid="ignore", divide="ignore"):
         return _finish(m, n_ok, mean, cov, m4, low, high, np.sqrt(kq), inside)
+
+
+#: seconds for which :func:`_free_threads`'s answer stands (reading /proc costs ~50 us)
+_FREE_RECHECK = 0.05
+_FREE = {"at": -math.inf, "n": 1}
+
+
+def _free_threads(pool: int) -> int:
+    """Threads for one block's kernels: numba's pool, less the cores that other processes'
+    runnable threads hold right now (``/proc/loadavg``'s running count, this process's own
+    running threads excluded), at least 1; the pool where /proc cannot be read.
+
+    A block takes a few milliseconds; when no core is free, the second thread gets its share
+    of a core late, the first waits for it at the end of each parallel loop (numba's OpenMP
+    threads spin while they wait, which takes CPU from the first) and the block is several
+    times slower than on one thread. Which thread computes a point does not change its
+    result: every count gives the same bits. Re-read after :data:`_FREE_RECHECK` seconds.
+    """
+    now = time.monotonic()
+    if now - _FREE["at"] < _FREE_RECHECK:
+        return _FREE["n"]
+    try:
+        with open("/proc/loadavg") as f:
+            running = int(f.read().split()[3].split("/")[0])
+        mine = 0
+        for tid in os.listdir("/proc/self/task"):
+            try:
+                with open(f"/proc/self/task/{tid}/stat") as f:
+                    stat = f.read()
+            except OSError:  # a thread that ended meanwhile
+                continue
+            mine += stat[stat.rindex(")") + 2] == "R"
+        free = (os.cpu_count() or 1) - max(running - mine, 0)
+        n = max(1, min(pool, free))
+    except (OSError, ValueError, IndexError):
+        n = pool
+    _FREE["at"], _FREE["n"] = now, n
+    return n
 
 
 #: the parameters' rows for the encoder kernel: pivots (leg, coord), lengths, ecos + eab, bores

@@ -82,3 +82,21 @@ def test_tails_split_when_the_thresholds_cross(rng):
                          am, has_am, mcm._workspace(kern, m)[0], *out)
         assert np.array_equal(out[4], ref["low"]) and np.array_equal(out[5], ref["high"])
         assert np.array_equal(np.sqrt(out[6]), ref["k"])
+
+
+def test_mc_same_bits_on_one_and_two_threads(state, geometry, monkeypatch):
+    """The block's thread count follows the machine's free cores (montecarlo._free_threads);
+    each count must give the same result."""
+    import numba
+
+    inputs = InputModel.from_table(geometry, "design")
+    am = analytic_model(state, inputs).covariance
+    out = []
+    before = numba.get_num_threads()
+    for n in (1, 2):
+        monkeypatch.setattr(mcm, "_free_threads", lambda pool, n=n: n)
+        with jit.policy("1"):
+            out.append(monte_carlo(state, inputs, np.random.default_rng(11), trials=3001, am_covariance=am))
+        assert numba.get_num_threads() == before
+    _bitwise(*out)
+    assert 1 <= mcm._free_threads(numba.config.NUMBA_NUM_THREADS) <= numba.config.NUMBA_NUM_THREADS
