@@ -259,37 +259,51 @@ def _point_stats(dev, ok, k, par, am, has_am, work, n_ok_out, mean, cov, m4, low
     c00, c01, c02, c11, c12, c22 = c00 / dn, c01 / dn, c02 / dn, c11 / dn, c12 / dn, c22 / dn
     dm = float(max(n, 1))
     ci = _inv3(c00, c01, c02, c01, c11, c12, c02, c12, c22)
-    # d2 of every trial and the AM ellipsoid's count (straight-line loops: vectorised), then
-    # one pass collecting the tails' candidates. NaN thresholds collect none (fallback).
+    # d2 of every trial with a flag per trial of the tails it belongs to (one straight-line
+    # loop: vectorised), and the AM ellipsoid's count. NaN thresholds flag none (fallback).
     zl, zh, t_d2, k2 = par[2], par[3], par[4], par[6]
     lo0, lo1, lo2 = mu0 - zl * math.sqrt(c00), mu1 - zl * math.sqrt(c11), mu2 - zl * math.sqrt(c22)
     hi0, hi1, hi2 = mu0 + zh * math.sqrt(c00), mu1 + zh * math.sqrt(c11), mu2 + zh * math.sqrt(c22)
     cand = work[:7 * (m + 1)].reshape((7, m + 1))
     d2v = work[7 * (m + 1):7 * (m + 1) + m]
     scratch = work[7 * (m + 1) + m:7 * (m + 1) + 2 * m]
+    # the flags and the flagged trials' indices borrow the fallback's scratch (used after them)
+    flagged = scratch.view(np.int32)[:m]
+    flags = scratch.view(np.uint8)[4 * m:5 * m]
     for t in range(m):
-        d2v[t] = _maha(ci, x0[t] - mu0, x1[t] - mu1, x2[t] - mu2)
+        x, y, z = x0[t], x1[t], x2[t]
+        d2 = _maha(ci, x - mu0, y - mu1, z - mu2)
+        d2v[t] = d2
+        f = (np.uint8((x <= lo0) | (x >= hi0)) | (np.uint8((y <= lo1) | (y >= hi1)) << np.uint8(1))
+             | (np.uint8((z <= lo2) | (z >= hi2)) << np.uint8(2)) | (np.uint8(d2 >= t_d2) << np.uint8(3)))
+        flags[t] = f * np.uint8(ok[t])
     cnt = 0
     if has_am:
         ci_am = _inv3(am[0, 0], am[0, 1], am[0, 2], am[1, 0], am[1, 1], am[1, 2], am[2, 0], am[2, 1], am[2, 2])
         for t in range(m):
             cnt += (_maha(ci_am, x0[t], x1[t], x2[t]) <= k2) & ok[t]
-    # one pass: a coordinate's two tails in one row (rows 3-5), d2's upper tail in row 6 (four
-    # stores a trial instead of seven), then each row split into its low tail (rows 0-2) and,
-    # in place, its high tail. A value in both (thresholds crossed) goes to both.
+    # the flagged trials (about a quarter), then their values gathered into the candidate rows:
+    # a coordinate's two tails in one row (rows 3-5), d2's upper tail in row 6, each
+    # coordinate's row split after into its low tail (rows 0-2) and, in place, its high tail
+    # (a value in both, thresholds crossed, goes to both). Branch-free: every value stored,
+    # the count advanced where it belongs.
+    nf = 0
+    for t in range(m):
+        flagged[nf] = t
+        nf += flags[t] != 0
     ca, cb, cc, cd = cand[3], cand[4], cand[5], cand[6]
     na = nb_ = nc = nd = 0
-    for t in range(m):  # branch-free: every value stored, the count advanced where it belongs
-        o = ok[t]
-        x, y, z, d2 = x0[t], x1[t], x2[t], d2v[t]
-        ca[na] = x
-        na += o & ((x <= lo0) | (x >= hi0))
-        cb[nb_] = y
-        nb_ += o & ((y <= lo1) | (y >= hi1))
-        cc[nc] = z
-        nc += o & ((z <= lo2) | (z >= hi2))
-        cd[nd] = d2
-        nd += o & (d2 >= t_d2)
+    for i in range(nf):
+        t = flagged[i]
+        f = flags[t]
+        ca[na] = x0[t]
+        na += f & 1
+        cb[nb_] = x1[t]
+        nb_ += (f >> 1) & 1
+        cc[nc] = x2[t]
+        nc += (f >> 2) & 1
+        cd[nd] = d2v[t]
+        nd += (f >> 3) & 1
     nl0, nh0 = _split(ca, na, lo0, hi0, cand[0])
     nl1, nh1 = _split(cb, nb_, lo1, hi1, cand[1])
     nl2, nh2 = _split(cc, nc, lo2, hi2, cand[2])
