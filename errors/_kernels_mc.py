@@ -476,11 +476,19 @@ def _slow_normal(w, j, k2, ki, wi, fi):
         a += _ONE
 
 
+@nb.njit(**_OPTS)
+def _words(k1, j0, n, w):
+    """w[i] the first word of element j0 + i: straight-line integer code (vectorised)."""
+    for i in range(n):
+        w[i] = _mix(k1 + (j0 + np.uint64(i)) * _G)
+
+
 @nb.njit(parallel=True, **_OPTS)
 def normal_rows(k1, k2, rows, sigma, out, ki, wi, fi):
     """out[rows[r], t] = sigma[r] * z_j, z_j the N(0, 1) draw of element j = r m + t of the block
     with keys k1, k2 (uint64), m = out.shape[1]; the ziggurat tables ki, wi, fi
-    (:func:`errors._normal.tables`). Parallel over fixed chunks of NORMAL_CHUNK trials."""
+    (:func:`errors._normal.tables`). Parallel over fixed chunks of NORMAL_CHUNK trials; a
+    chunk's first words are hashed in one vectorised loop, then the table steps follow."""
     m = out.shape[1]
     nch = (m + NORMAL_CHUNK - 1) // NORMAL_CHUNK
     for c in nb.prange(rows.shape[0] * nch):
@@ -490,16 +498,17 @@ def normal_rows(k1, k2, rows, sigma, out, ki, wi, fi):
         o = out[rows[r]]
         s = sigma[r]
         base = np.uint64(r) * np.uint64(m)
+        words = np.empty(t1 - t0, np.uint64)
+        _words(k1, base + np.uint64(t0), t1 - t0, words)
         for t in range(t0, t1):
-            j = base + np.uint64(t)
-            w = _mix(k1 + j * _G)
+            w = words[t - t0]
             idx = np.intp(w & _BYTE)
             rabs = (w >> _S9) & _MASK52
             x = np.float64(rabs) * wi[idx]
             if (w >> _S8) & _ONE:
                 x = -x
             if rabs >= ki[idx]:
-                x = _slow_normal(w, j, k2, ki, wi, fi)
+                x = _slow_normal(w, base + np.uint64(t), k2, ki, wi, fi)
             o[t] = x * s
 
 
