@@ -219,6 +219,13 @@ def _maha(ci, x, y, z):
             + 2.0 * (ci[1] * x * y + ci[2] * x * z + ci[5] * y * z))
 
 
+@nb.njit(inline="always", **_OPTS)
+def _tail_flags(x, y, z, d2, lo0, lo1, lo2, hi0, hi1, hi2, t_d2):
+    """Bits 0-2: the coordinate is in one of its tails; bit 3: d2 in its upper tail."""
+    return (np.uint8((x <= lo0) | (x >= hi0)) | (np.uint8((y <= lo1) | (y >= hi1)) << np.uint8(1))
+            | (np.uint8((z <= lo2) | (z >= hi2)) << np.uint8(2)) | (np.uint8(d2 >= t_d2) << np.uint8(3)))
+
+
 @nb.njit(**_OPTS)
 def _point_stats(dev, ok, k, par, am, has_am, work, n_ok_out, mean, cov, m4, low, high, kq, inside):
     """Statistics of one point's deviations dev (3, M) with ok (M,), written at index k.
@@ -270,18 +277,23 @@ def _point_stats(dev, ok, k, par, am, has_am, work, n_ok_out, mean, cov, m4, low
     # the flags and the flagged trials' indices borrow the fallback's scratch (used after them)
     flagged = scratch.view(np.int32)[:m]
     flags = scratch.view(np.uint8)[4 * m:5 * m]
-    for t in range(m):
-        x, y, z = x0[t], x1[t], x2[t]
-        d2 = _maha(ci, x - mu0, y - mu1, z - mu2)
-        d2v[t] = d2
-        f = (np.uint8((x <= lo0) | (x >= hi0)) | (np.uint8((y <= lo1) | (y >= hi1)) << np.uint8(1))
-             | (np.uint8((z <= lo2) | (z >= hi2)) << np.uint8(2)) | (np.uint8(d2 >= t_d2) << np.uint8(3)))
-        flags[t] = f * np.uint8(ok[t])
+    # with the AM ellipsoid's count in the same loop when there is one
+    ci_am = _inv3(am[0, 0], am[0, 1], am[0, 2], am[1, 0], am[1, 1], am[1, 2], am[2, 0], am[2, 1], am[2, 2])
     cnt = 0
     if has_am:
-        ci_am = _inv3(am[0, 0], am[0, 1], am[0, 2], am[1, 0], am[1, 1], am[1, 2], am[2, 0], am[2, 1], am[2, 2])
         for t in range(m):
-            cnt += (_maha(ci_am, x0[t], x1[t], x2[t]) <= k2) & ok[t]
+            x, y, z = x0[t], x1[t], x2[t]
+            d2 = _maha(ci, x - mu0, y - mu1, z - mu2)
+            d2v[t] = d2
+            o = ok[t]
+            flags[t] = _tail_flags(x, y, z, d2, lo0, lo1, lo2, hi0, hi1, hi2, t_d2) * np.uint8(o)
+            cnt += (_maha(ci_am, x, y, z) <= k2) & o
+    else:
+        for t in range(m):
+            x, y, z = x0[t], x1[t], x2[t]
+            d2 = _maha(ci, x - mu0, y - mu1, z - mu2)
+            d2v[t] = d2
+            flags[t] = _tail_flags(x, y, z, d2, lo0, lo1, lo2, hi0, hi1, hi2, t_d2) * np.uint8(ok[t])
     # the flagged trials (about a quarter), then their values gathered into the candidate rows:
     # a coordinate's two tails in one row (rows 3-5), d2's upper tail in row 6, each
     # coordinate's row split after into its low tail (rows 0-2) and, in place, its high tail
@@ -342,8 +354,11 @@ def one_point_chunks():
 @contextlib.contextmanager
 def thread_count(n: int):
     """Context: this thread's parallel kernels run on n threads (numba's count is per thread)."""
-    old = nb.get_num_threads()
-    nb.set_num_threads(max(1, min(int(n), threads())))
+    old, n = nb.get_num_threads(), max(1, min(int(n), threads()))
+    if n == old:
+        yield
+        return
+    nb.set_num_threads(n)
     try:
         yield
     finally:
