@@ -32,7 +32,9 @@ A block runs in numpy (:func:`_evaluate`, :func:`_block_stats`: the reference) o
 :mod:`kinematics.jit` says the run is large enough, in the numba kernels of
 :mod:`errors._kernels_mc`: the same random numbers in the same order, the same statistics
 (tested against the reference; they agree bit for bit here), and in encoder mode the model
-evaluation fused with the statistics.
+evaluation fused with the statistics. The kernels run on as many of numba's threads as there
+are cores free at the time (:func:`_free_threads`): on a busy machine a second thread would
+only make the first wait for it. Every thread count gives the same bits.
 """
 
 from __future__ import annotations
