@@ -13,14 +13,16 @@ sums over the trials in trial order (as numpy's reduction over axis 0), two pass
 (mean, then centred moments), the reference's Mahalanobis form, and the quantiles of
 ``numpy.quantile`` (``linear``) and ``inverted_cdf`` -- the exact order statistics, found by
 selection: one pass collects each tail beyond a threshold put where a normal distribution
-would have twice the tail's probability, and the order statistics are selected among those
-candidates (a few hundred values); if the candidates do not reach the wanted rank (a far
-from normal distribution) the rank is selected among all values instead. Either way the
-answer is the same order statistic.
+would have 1.5 times the tail's probability (a coordinate's two tails in one row, split
+after), and the order statistics are selected among those candidates (a few hundred values,
+branch-free Lomuto rounds); if the candidates do not reach the wanted rank (a far from normal
+distribution) the rank is selected among all values instead. Either way the answer is the
+same order statistic.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numba as nb
@@ -31,7 +33,8 @@ from kinematics._kernels import tip_from_pivots
 
 from ._normal import GAMMA, SLOW_WORDS, ZIGGURAT_R
 
-__all__ = ["mc_encoder_block", "block_stats", "normal_rows", "work_size", "threads", "one_point_chunks"]
+__all__ = ["mc_encoder_block", "block_stats", "normal_rows", "work_size", "threads", "one_point_chunks",
+           "thread_count"]
 
 _OPTS = dict(cache=True, error_model="numpy", fastmath=False)
 
@@ -74,6 +77,46 @@ def _select(a, n, k):
 
 
 @nb.njit(**_OPTS)
+def _select_lomuto(a, n, k):
+    """:func:`_select`'s answer (and partial order), faster on distinct values: branch-free
+    Lomuto rounds (the comparison feeds an index, not a branch the data would mispredict),
+    finished by :func:`_select` on the last few values or after a poor split (ties)."""
+    lo, hi = 0, n - 1
+    while hi - lo > 16:
+        mid = (lo + hi) >> 1
+        x, y, z = a[lo], a[mid], a[hi]  # the median of three to a[hi]
+        if (x <= y) == (y <= z):
+            a[mid], a[hi] = z, y
+        elif (y <= x) == (x <= z):
+            a[lo], a[hi] = z, x
+        piv = a[hi]
+        j = lo
+        for i in range(lo, hi):  # a[lo:j] < piv <= a[j:i]
+            v = a[i]
+            a[i] = a[j]
+            a[j] = v
+            j += v < piv
+        a[hi] = a[j]
+        a[j] = piv
+        if j == k:
+            return piv
+        size = hi - lo
+        if k < j:
+            hi = j - 1
+        else:
+            lo = j + 1
+        if 8 * (hi - lo) > 7 * size:
+            break
+    return _select_range(a, lo, hi, k)
+
+
+@nb.njit(**_OPTS)
+def _select_range(a, lo, hi, k):
+    """_select on a[lo:hi + 1] for the overall rank k (lo <= k <= hi)."""
+    return _select(a[lo:hi + 1], hi - lo + 1, k - lo)
+
+
+@nb.njit(**_OPTS)
 def _min_from(a, start, n):
     v = a[start]
     for i in range(start + 1, n):
@@ -93,14 +136,14 @@ def _rank(cand, ncand, offset, rank, want_next, values, ok, scratch):
     r = rank - offset
     last = r + 1 if want_next else r
     if r >= 0 and last < ncand:
-        a = _select(cand, ncand, r)
+        a = _select_lomuto(cand, ncand, r)
         return a, (_min_from(cand, r + 1, ncand) if want_next else a)
     n = 0
     for t in range(values.shape[0]):
         if ok[t]:
             scratch[n] = values[t]
             n += 1
-    a = _select(scratch, n, rank)
+    a = _select_lomuto(scratch, n, rank)
     return a, (_min_from(scratch, rank + 1, n) if want_next else a)
 
 
@@ -139,6 +182,20 @@ def _inverted_cdf_quantile(cand, ncand, offset, values, ok, n, q, scratch):
 
 # ---- per-point statistics -------------------------------------------------------------------
 @nb.njit(**_OPTS)
+def _split(both, n, lo, hi, low):
+    """The values of both[:n] at most lo to low, those at least hi to the front of both (in
+    place: each written behind the reads); returns their counts."""
+    nl = nh = 0
+    for i in range(n):
+        v = both[i]
+        low[nl] = v
+        nl += v <= lo
+        both[nh] = v
+        nh += v >= hi
+    return nl, nh
+
+
+@nb.njit(**_OPTS)
 def _inv3(m00, m01, m02, m10, m11, m12, m20, m21, m22):
     """kinematics.linalg.inv3 of one matrix (same operations), entries row-major."""
     a00 = m11 * m22 - m12 * m21
@@ -162,12 +219,20 @@ def _maha(ci, x, y, z):
             + 2.0 * (ci[1] * x * y + ci[2] * x * z + ci[5] * y * z))
 
 
+@nb.njit(inline="always", **_OPTS)
+def _tail_flags(x, y, z, d2, lo0, lo1, lo2, hi0, hi1, hi2, t_d2):
+    """Bits 0-2: the coordinate is in one of its tails; bit 3: d2 in its upper tail."""
+    return (np.uint8((x <= lo0) | (x >= hi0)) | (np.uint8((y <= lo1) | (y >= hi1)) << np.uint8(1))
+            | (np.uint8((z <= lo2) | (z >= hi2)) << np.uint8(2)) | (np.uint8(d2 >= t_d2) << np.uint8(3)))
+
+
 @nb.njit(**_OPTS)
-def _point_stats(dev, ok, k, par, ci_am, has_am, work, n_ok_out, mean, cov, m4, low, high, kq, inside):
+def _point_stats(dev, ok, k, par, am, has_am, work, n_ok_out, mean, cov, m4, low, high, kq, inside):
     """Statistics of one point's deviations dev (3, M) with ok (M,), written at index k.
 
-    par: (q_low, q_high, z_tail_low, z_tail_high, d2_tail, p, k2_am); work: scratch of at
-    least :func:`work_size` (M) floats.
+    par: (q_low, q_high, z_tail_low, z_tail_high, d2_tail, p, k2_am); am: the point's AM
+    covariance (3, 3) (inverted here as :func:`errors.analytic.mahalanobis2` does); work:
+    scratch of at least :func:`work_size` (M) floats.
     """
     m = dev.shape[1]
     x0, x1, x2 = dev[0], dev[1], dev[2]
@@ -201,38 +266,59 @@ def _point_stats(dev, ok, k, par, ci_am, has_am, work, n_ok_out, mean, cov, m4, 
     c00, c01, c02, c11, c12, c22 = c00 / dn, c01 / dn, c02 / dn, c11 / dn, c12 / dn, c22 / dn
     dm = float(max(n, 1))
     ci = _inv3(c00, c01, c02, c01, c11, c12, c02, c12, c22)
-    # d2 of every trial and the AM ellipsoid's count (straight-line loops: vectorised), then
-    # one pass collecting the tails' candidates. NaN thresholds collect none (fallback).
+    # d2 of every trial with a flag per trial of the tails it belongs to (one straight-line
+    # loop: vectorised), and the AM ellipsoid's count. NaN thresholds flag none (fallback).
     zl, zh, t_d2, k2 = par[2], par[3], par[4], par[6]
     lo0, lo1, lo2 = mu0 - zl * math.sqrt(c00), mu1 - zl * math.sqrt(c11), mu2 - zl * math.sqrt(c22)
     hi0, hi1, hi2 = mu0 + zh * math.sqrt(c00), mu1 + zh * math.sqrt(c11), mu2 + zh * math.sqrt(c22)
     cand = work[:7 * (m + 1)].reshape((7, m + 1))
     d2v = work[7 * (m + 1):7 * (m + 1) + m]
     scratch = work[7 * (m + 1) + m:7 * (m + 1) + 2 * m]
-    for t in range(m):
-        d2v[t] = _maha(ci, x0[t] - mu0, x1[t] - mu1, x2[t] - mu2)
+    # the flags and the flagged trials' indices borrow the fallback's scratch (used after them)
+    flagged = scratch.view(np.int32)[:m]
+    flags = scratch.view(np.uint8)[4 * m:5 * m]
+    # with the AM ellipsoid's count in the same loop when there is one
+    ci_am = _inv3(am[0, 0], am[0, 1], am[0, 2], am[1, 0], am[1, 1], am[1, 2], am[2, 0], am[2, 1], am[2, 2])
     cnt = 0
     if has_am:
         for t in range(m):
-            cnt += (_maha(ci_am, x0[t], x1[t], x2[t]) <= k2) & ok[t]
-    nl0 = nl1 = nl2 = nh0 = nh1 = nh2 = nd = 0
-    for t in range(m):  # branch-free: every value stored, the count advanced where it belongs
-        o = ok[t]
-        x, y, z, d2 = x0[t], x1[t], x2[t], d2v[t]
-        cand[0, nl0] = x
-        nl0 += o & (x <= lo0)
-        cand[1, nl1] = y
-        nl1 += o & (y <= lo1)
-        cand[2, nl2] = z
-        nl2 += o & (z <= lo2)
-        cand[3, nh0] = x
-        nh0 += o & (x >= hi0)
-        cand[4, nh1] = y
-        nh1 += o & (y >= hi1)
-        cand[5, nh2] = z
-        nh2 += o & (z >= hi2)
-        cand[6, nd] = d2
-        nd += o & (d2 >= t_d2)
+            x, y, z = x0[t], x1[t], x2[t]
+            d2 = _maha(ci, x - mu0, y - mu1, z - mu2)
+            d2v[t] = d2
+            o = ok[t]
+            flags[t] = _tail_flags(x, y, z, d2, lo0, lo1, lo2, hi0, hi1, hi2, t_d2) * np.uint8(o)
+            cnt += (_maha(ci_am, x, y, z) <= k2) & o
+    else:
+        for t in range(m):
+            x, y, z = x0[t], x1[t], x2[t]
+            d2 = _maha(ci, x - mu0, y - mu1, z - mu2)
+            d2v[t] = d2
+            flags[t] = _tail_flags(x, y, z, d2, lo0, lo1, lo2, hi0, hi1, hi2, t_d2) * np.uint8(ok[t])
+    # the flagged trials (about a quarter), then their values gathered into the candidate rows:
+    # a coordinate's two tails in one row (rows 3-5), d2's upper tail in row 6, each
+    # coordinate's row split after into its low tail (rows 0-2) and, in place, its high tail
+    # (a value in both, thresholds crossed, goes to both). Branch-free: every value stored,
+    # the count advanced where it belongs.
+    nf = 0
+    for t in range(m):
+        flagged[nf] = t
+        nf += flags[t] != 0
+    ca, cb, cc, cd = cand[3], cand[4], cand[5], cand[6]
+    na = nb_ = nc = nd = 0
+    for i in range(nf):
+        t = flagged[i]
+        f = flags[t]
+        ca[na] = x0[t]
+        na += f & 1
+        cb[nb_] = x1[t]
+        nb_ += (f >> 1) & 1
+        cc[nc] = x2[t]
+        nc += (f >> 2) & 1
+        cd[nd] = d2v[t]
+        nd += (f >> 3) & 1
+    nl0, nh0 = _split(ca, na, lo0, hi0, cand[0])
+    nl1, nh1 = _split(cb, nb_, lo1, hi1, cand[1])
+    nl2, nh2 = _split(cc, nc, lo2, hi2, cand[2])
     n_ok_out[k] = n
     mean[k, 0], mean[k, 1], mean[k, 2] = mu0, mu1, mu2
     cov[k, 0, 0], cov[k, 0, 1], cov[k, 0, 2] = c00, c01, c02
@@ -265,15 +351,29 @@ def one_point_chunks():
     return nb.parallel_chunksize(1)
 
 
+@contextlib.contextmanager
+def thread_count(n: int):
+    """Context: this thread's parallel kernels run on n threads (numba's count is per thread)."""
+    old, n = nb.get_num_threads(), max(1, min(int(n), threads()))
+    if n == old:
+        yield
+        return
+    nb.set_num_threads(n)
+    try:
+        yield
+    finally:
+        nb.set_num_threads(old)
+
+
 @nb.njit(parallel=True, **_OPTS)
-def block_stats(dev, ok, par, ci_am, has_am, work, n_ok, mean, cov, m4, low, high, kq, inside):
+def block_stats(dev, ok, par, am, has_am, work, n_ok, mean, cov, m4, low, high, kq, inside):
     """Statistics of dev (n, 3, M), ok (n, M) per point (see :func:`_point_stats`).
 
     work: (threads, work_size(M)) scratch, reused across calls (fresh pages would cost
     more than the statistics), row ``numba.get_thread_id()`` for the thread at work.
     """
     for k in nb.prange(dev.shape[0]):
-        _point_stats(dev[k], ok[k], k, par, ci_am[k], has_am, work[nb.get_thread_id()], n_ok, mean,
+        _point_stats(dev[k], ok[k], k, par, am[k], has_am, work[nb.get_thread_id()], n_ok, mean,
                      cov, m4, low, high, kq, inside)
 
 
@@ -320,7 +420,7 @@ def _encoder_deviations(k, dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_prob
 
 
 @nb.njit(parallel=True, **_OPTS)
-def mc_encoder_block(dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_probe, par, ci_am, has_am, work,
+def mc_encoder_block(dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_probe, par, am, has_am, work,
                      okw, n_ok, mean, cov, m4, low, high, kq, inside):
     """One encoder-mode block: the trials dxt (N, M) (parameters first) at the n points
     p0 (n, 9), l0 (n, 3), tip0 (n, 3); piv (3, 3), ln (3,), cl (2,), bore (3, 2): the
@@ -338,7 +438,7 @@ def mc_encoder_block(dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_probe, par
         w = work[c]
         dev = w[w.shape[0] - 3 * m:].reshape((3, m))
         _encoder_deviations(k, dxt, piv, ln, cl, bore, p0, l0, tip0, probe, has_probe, dev, okw[c])
-        _point_stats(dev, okw[c], k, par, ci_am[k], has_am, w, n_ok, mean, cov, m4, low, high,
+        _point_stats(dev, okw[c], k, par, am[k], has_am, w, n_ok, mean, cov, m4, low, high,
                      kq, inside)
 
 
@@ -391,11 +491,19 @@ def _slow_normal(w, j, k2, ki, wi, fi):
         a += _ONE
 
 
+@nb.njit(**_OPTS)
+def _words(k1, j0, n, w):
+    """w[i] the first word of element j0 + i: straight-line integer code (vectorised)."""
+    for i in range(n):
+        w[i] = _mix(k1 + (j0 + np.uint64(i)) * _G)
+
+
 @nb.njit(parallel=True, **_OPTS)
 def normal_rows(k1, k2, rows, sigma, out, ki, wi, fi):
     """out[rows[r], t] = sigma[r] * z_j, z_j the N(0, 1) draw of element j = r m + t of the block
     with keys k1, k2 (uint64), m = out.shape[1]; the ziggurat tables ki, wi, fi
-    (:func:`errors._normal.tables`). Parallel over fixed chunks of NORMAL_CHUNK trials."""
+    (:func:`errors._normal.tables`). Parallel over fixed chunks of NORMAL_CHUNK trials; a
+    chunk's first words are hashed in one vectorised loop, then the table steps follow."""
     m = out.shape[1]
     nch = (m + NORMAL_CHUNK - 1) // NORMAL_CHUNK
     for c in nb.prange(rows.shape[0] * nch):
@@ -405,16 +513,17 @@ def normal_rows(k1, k2, rows, sigma, out, ki, wi, fi):
         o = out[rows[r]]
         s = sigma[r]
         base = np.uint64(r) * np.uint64(m)
+        words = np.empty(t1 - t0, np.uint64)
+        _words(k1, base + np.uint64(t0), t1 - t0, words)
         for t in range(t0, t1):
-            j = base + np.uint64(t)
-            w = _mix(k1 + j * _G)
+            w = words[t - t0]
             idx = np.intp(w & _BYTE)
             rabs = (w >> _S9) & _MASK52
             x = np.float64(rabs) * wi[idx]
             if (w >> _S8) & _ONE:
                 x = -x
             if rabs >= ki[idx]:
-                x = _slow_normal(w, j, k2, ki, wi, fi)
+                x = _slow_normal(w, base + np.uint64(t), k2, ki, wi, fi)
             o[t] = x * s
 
 

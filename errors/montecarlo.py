@@ -32,14 +32,19 @@ A block runs in numpy (:func:`_evaluate`, :func:`_block_stats`: the reference) o
 :mod:`kinematics.jit` says the run is large enough, in the numba kernels of
 :mod:`errors._kernels_mc`: the same random numbers in the same order, the same statistics
 (tested against the reference; they agree bit for bit here), and in encoder mode the model
-evaluation fused with the statistics.
+evaluation fused with the statistics. The kernels run on as many of numba's threads as there
+are cores free at the time (:func:`_free_threads`): on a busy machine a second thread would
+only make the first wait for it. Every thread count gives the same bits.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import os
 import threading
+import time
 import warnings
 
 import numpy as np
@@ -183,9 +188,11 @@ def _draw_buffer(rows_total, m, rows):
     key = (rows_total, m)
     if getattr(_DRAWN, "key", None) != key:
         _DRAWN.key, _DRAWN.buf, _DRAWN.rows = key, np.zeros(key), np.zeros(0, np.int64)
-    stale = np.setdiff1d(_DRAWN.rows, rows)
-    if stale.size:
-        _DRAWN.buf[stale] = 0.0
+    last = _DRAWN.rows
+    if last.size and not np.array_equal(last, rows):
+        stale = np.setdiff1d(last, rows)
+        if stale.size:
+            _DRAWN.buf[stale] = 0.0
     _DRAWN.rows = rows
     return _DRAWN.buf
 
@@ -223,28 +230,67 @@ def _block(state, inputs, rng, m, mode, reference, p, am_cov):
         return _block_stats(dev, ok, p, am_cov)
     kern = jit.kernels("errors._kernels_mc")
     _check_mode(mode, reference)
-    par, ci_am, has_am = _kernel_parameters(p, am_cov, n)
+    par, am, has_am = _kernel_parameters(p, am_cov, n)
     work, okw = _workspace(kern, m)
     out = (np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)),
            np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
-    if mode == "encoder" and not np.any(inputs.epsilon[INDEX.thermal]):  # the kernel: no thermal terms
-        dxt, probe = _draws(inputs, rng, m)
-        if np.any(inputs.epsilon[INDEX.components]):
-            dxt = np.ascontiguousarray(fold_components(state.geometry, dxt.T).T)
-        with kern.one_point_chunks():
-            kern.mc_encoder_block(dxt, *_ROWS, np.ascontiguousarray(state.pivots.reshape(n, 9)),
-                                  np.ascontiguousarray(state.lengths.reshape(n, 3)),
-                                  np.ascontiguousarray(state.tip.reshape(n, 3)),
-                                  np.zeros((3, 1)) if probe is None else probe,
-                                  probe is not None, par, ci_am, has_am, work, okw, *out)
-    else:
-        dev, ok = _evaluate(state, inputs, rng, m, mode, reference)
-        with kern.one_point_chunks():
-            kern.block_stats(np.ascontiguousarray(dev.transpose(1, 2, 0)), np.ascontiguousarray(ok.T),
-                             par, ci_am, has_am, work, *out)
+    with kern.thread_count(_free_threads(kern.threads())):
+        if mode == "encoder" and not np.any(inputs.epsilon[INDEX.thermal]):  # the kernel: no thermal terms
+            dxt, probe = _draws(inputs, rng, m)
+            if np.any(inputs.epsilon[INDEX.components]):
+                dxt = np.ascontiguousarray(fold_components(state.geometry, dxt.T).T)
+            with kern.one_point_chunks():
+                kern.mc_encoder_block(dxt, *_ROWS, np.ascontiguousarray(state.pivots.reshape(n, 9)),
+                                      np.ascontiguousarray(state.lengths.reshape(n, 3)),
+                                      np.ascontiguousarray(state.tip.reshape(n, 3)),
+                                      np.zeros((3, 1)) if probe is None else probe,
+                                      probe is not None, par, am, has_am, work, okw, *out)
+        else:
+            dev, ok = _evaluate(state, inputs, rng, m, mode, reference)
+            with kern.one_point_chunks():
+                kern.block_stats(np.ascontiguousarray(dev.transpose(1, 2, 0)), np.ascontiguousarray(ok.T),
+                                 par, am, has_am, work, *out)
     n_ok, mean, cov, m4, low, high, kq, inside = out
     with np.errstate(invalid="ignore", divide="ignore"):
         return _finish(m, n_ok, mean, cov, m4, low, high, np.sqrt(kq), inside)
+
+
+#: seconds for which :func:`_free_threads`'s answer stands (reading /proc costs ~50 us)
+_FREE_RECHECK = 0.05
+_FREE = {"at": -math.inf, "n": 1}
+
+
+def _free_threads(pool: int) -> int:
+    """Threads for one block's kernels: numba's pool, less the cores that other processes'
+    runnable threads hold right now (``/proc/loadavg``'s running count, this process's own
+    running threads excluded), at least 1; the pool where /proc cannot be read.
+
+    A block takes a few milliseconds; when no core is free, the second thread gets its share
+    of a core late, the first waits for it at the end of each parallel loop (numba's OpenMP
+    threads spin while they wait, which takes CPU from the first) and the block is several
+    times slower than on one thread. Which thread computes a point does not change its
+    result: every count gives the same bits. Re-read after :data:`_FREE_RECHECK` seconds.
+    """
+    now = time.monotonic()
+    if now - _FREE["at"] < _FREE_RECHECK:
+        return _FREE["n"]
+    try:
+        with open("/proc/loadavg") as f:
+            running = int(f.read().split()[3].split("/")[0])
+        mine = 0
+        for tid in os.listdir("/proc/self/task"):
+            try:
+                with open(f"/proc/self/task/{tid}/stat") as f:
+                    stat = f.read()
+            except OSError:  # a thread that ended meanwhile
+                continue
+            mine += stat[stat.rindex(")") + 2] == "R"
+        free = (os.cpu_count() or 1) - max(running - mine, 0)
+        n = max(1, min(pool, free))
+    except (OSError, ValueError, IndexError):
+        n = pool
+    _FREE["at"], _FREE["n"] = now, n
+    return n
 
 
 #: the parameters' rows for the encoder kernel: pivots (leg, coord), lengths, ecos + eab, bores
@@ -270,17 +316,22 @@ _TAIL_MARGIN = 1.5
 
 
 def _kernel_parameters(p, am_cov, n):
-    """The kernels' constants: quantile levels, the tail candidates' thresholds
-    (:data:`_TAIL_MARGIN`), p, k^2 of the AM ellipsoid; and the AM covariances' inverses
-    (n, 9) as :func:`errors.analytic.mahalanobis2` forms them."""
+    """The kernels' constants: quantile levels, the tails' candidates' thresholds
+    (:data:`_TAIL_MARGIN`), p, k^2 of the AM ellipsoid; and the AM covariances (n, 3, 3), which
+    the kernels invert as :func:`errors.analytic.mahalanobis2` does (zeros without AM)."""
+    par = np.array(_kernel_constants(float(p)))
+    if am_cov is None:
+        return par, np.zeros((n, 3, 3)), False
+    am = np.ascontiguousarray(np.broadcast_to(np.asarray(am_cov, dtype=float), (n, 3, 3)))
+    return par, am, True
+
+
+@functools.lru_cache(maxsize=64)
+def _kernel_constants(p):
     q_lo, q_hi = (1 - p) / 2, (1 + p) / 2
     z = -normal_quantile(_TAIL_MARGIN * q_lo) if _TAIL_MARGIN * q_lo < 0.5 else 0.0
     d2_tail = chi2_quantile(1 - _TAIL_MARGIN * (1 - p), 3) if _TAIL_MARGIN * (1 - p) < 1 else 0.0
-    par = np.array([q_lo, q_hi, z, z, d2_tail, p, coverage_factor(p, 3) ** 2])
-    if am_cov is None:
-        return par, np.zeros((n, 9)), False
-    ci = inv3(np.broadcast_to(np.asarray(am_cov, dtype=float), (n, 3, 3)))
-    return par, np.ascontiguousarray(ci.reshape(n, 9)), True
+    return (q_lo, q_hi, z, z, d2_tail, p, coverage_factor(p, 3) ** 2)
 
 
 def _finish(m, n_ok, mean, cov, m4, low, high, k, inside):
