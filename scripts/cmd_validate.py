@@ -132,17 +132,21 @@ class _Part:
 
 
 def _import_recording_modules() -> None:
-    """Load what writing the recording needs (rerun, pyarrow for its blueprint, trimesh for the
-    machine's meshes: ~1.5 s). scipy.special first: the main thread's first scipy import (the
-    checks' chi-square intervals) is that module, and trimesh imports a good part of scipy; with
-    scipy.special loaded here first, the main thread at most waits for that one module's lock
-    while holding none (two threads each holding one scipy module and waiting for the other's
-    could deadlock)."""
+    """Load what writing the recording needs (rerun, and pyarrow for its blueprint; pyarrow imports
+    pandas at its first array if pandas is installed: ~0.6 s in all). The machine's meshes need no
+    trimesh (sim.rrd makes its primitives). scipy.special first: the main thread's first scipy import
+    (the checks' chi-square intervals) is that module; with it loaded here first, the main thread at
+    most waits for that one module's lock while holding none (two threads each holding one module
+    and waiting for the other's could deadlock)."""
+    import importlib.util
+
     import scipy.special  # noqa: F401
     import pyarrow  # noqa: F401
     import rerun  # noqa: F401
     import rerun.blueprint  # noqa: F401
-    import trimesh  # noqa: F401
+
+    if importlib.util.find_spec("pandas") is not None:
+        import pandas  # noqa: F401
 
 
 def _workspace_points30_and_figures(g, points, seed, mc_trials, out, mode="encoder"):

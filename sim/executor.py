@@ -83,6 +83,25 @@ def _noop():
     return os.getpid()
 
 
+def _worker_threads(n: int) -> None:
+    """A local worker's initializer: its compiled kernels' thread pool (numba's ``prange``) gets
+    ``n`` threads, its share of the cores, so the workers do not oversubscribe them (one worker
+    per core: one thread each, as Dask's nanny sets ``OMP_NUM_THREADS=1`` for its workers). With
+    more threads than free cores, a parallel region's barrier spins waiting for a thread that is
+    not running: about 2x the CPU of the same work on one thread (the workspace's flood fill
+    beside the other tasks, measured). Results do not change: each point of a kernel is
+    computed alone. numba reads the variable at its import (after the fork); if it is imported
+    already, its setting is changed."""
+    os.environ["NUMBA_NUM_THREADS"] = str(n)
+    if "numba" in sys.modules:
+        sys.modules["numba"].set_num_threads(min(n, sys.modules["numba"].config.NUMBA_NUM_THREADS))
+
+
+def _threads_per_worker(workers: int) -> int:
+    """The threads of each of ``workers`` local worker processes' kernels: the cores split among them."""
+    return max(1, default_workers() // max(1, int(workers)))
+
+
 #: imported on every Dask worker (and by a fork server) before any task: the packages import
 #: scipy's modules where they first use them, and a Dask worker's first imports may run on two
 #: threads at once
@@ -156,7 +175,8 @@ class Executor:
             ctx = multiprocessing.get_context(method)
             if method == "forkserver":
                 ctx.set_forkserver_preload(modules)
-            self._pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+            self._pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_threads,
+                                             initargs=(_threads_per_worker(n),))
             self._pool.submit(_noop)  # start (fork) the workers now, before this process starts threads
 
     # ---- tasks -------------------------------------------------------------------------------

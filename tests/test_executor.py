@@ -174,3 +174,25 @@ def test_workers_fork_beside_a_fork_safe_thread_only():
             assert method == ("fork" if safe else "forkserver")
         else:
             assert method == "forkserver"
+
+
+def _kernel_threads(_):
+    """A worker's numba threads after one of its parallel kernels ran (the kernel loads numba)."""
+    import numba
+
+    _parallel_kernel(0)
+    return numba.get_num_threads(), os.environ.get("NUMBA_NUM_THREADS")
+
+
+def test_each_local_worker_gets_its_share_of_the_cores_for_its_kernels():
+    """Two workers on this machine's cores: each worker's parallel kernels run on cores // 2
+    threads (at least 1), not on every core (which oversubscribes them), whether the worker was
+    forked before numba loaded here or came from a fork server after; the results are the same."""
+    from sim.executor import _threads_per_worker, default_workers
+
+    share = max(1, default_workers() // 2)
+    assert _threads_per_worker(2) == share and _threads_per_worker(1) == default_workers()
+    for _ in range(2):  # the second time numba's pool runs here: a fork server's workers
+        with executor(2) as ex:
+            assert ex.map(_kernel_threads, [0, 1]) == [(share, str(share))] * 2
+        _parallel_kernel(0)
