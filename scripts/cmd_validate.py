@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import threading
 from pathlib import Path
 
@@ -61,6 +62,9 @@ def run(args) -> int:
         raise UsageError(f"--elastic-machines must be 0 or >= 10, got {args.elastic_machines}")
     if args.elastic_machines is not None and args.sources != "all":
         raise UsageError("--elastic-machines needs --sources all (the elastic-thermal twin holds every source)")
+    # nothing here renders with MuJoCo: its import then skips loading GLFW for a GL context (~0.15 s
+    # before the workers start); a MUJOCO_GL set by the user is kept
+    os.environ.setdefault("MUJOCO_GL", "disable")
     from kinematics import compute_workspace, measuring_points
     from sim.validation import ELASTIC_MACHINES, run_validation
 
