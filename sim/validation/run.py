@@ -315,22 +315,28 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
                    for t in values}
         pending_el = {t: elastic_errors(t, executor) for t in values} if elastic_on else {}
         en = reduced_en_coverage(geometry, machines=en_machines, seed=seed, nominal_trials=mc_trials,
-                                 executor=executor, progress=stage("E_n coverage"), wait=False) if en_machines else None
+                                 executor=executor, wait=False) if en_machines else None
         # the column check's own Jacobians on a thread: its tasks join the queue now, not after the
-        # ensembles' AM and MC below (the workers never wait for this process). Its progress is
-        # shown when it is done (two bars drawn from two threads would garble the line); on an
-        # interrupt this thread does not wait for it.
-        here = ThreadPoolExecutor(1)
+        # ensembles' AM and MC below (the workers never wait for this process). The E_n coverage's
+        # shared uncalibrated U on a second thread, now, while this process would wait for the
+        # ensembles' first machines, not after the last task (it was most of the tail: ~0.3 s of
+        # one core with the other idle). Their progress is shown when they are done (two bars drawn
+        # from two threads would garble the line); on an interrupt these threads are not waited for.
+        here = ThreadPoolExecutor(2)
         try:
             columns_f = here.submit(column_check, geometry, tips, executor=executor)
+            en_f = here.submit(en.result) if en is not None else None
             thermal, bounds = _here(geometry, tips, values, sources)  # while the workers run the tasks
             ensembles = sum((checks(t, pending[t]) for t in values), ())
             elastic_ens = sum((elastic_checks(t, pending_el[t]) for t in pending_el), ())
             columns = columns_f.result()
+            en = en_f.result() if en_f is not None else None
         finally:
             here.shutdown(wait=False, cancel_futures=True)
         if progress is not None:
             progress("column check", 1, 1)
+            if en is not None:
+                progress("E_n coverage", 1, 1)
         nominal = nominal_f.result()  # its machine is None: the log rebuilds the nominal machine
         p30 = tuple(f.result() for f in p30_f)
         elastic = elastic_f.result()
