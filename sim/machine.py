@@ -105,7 +105,7 @@ def machine_spec(geometry: Geometry, frame: str = "rigid", bearings: bool | None
             spec = mujoco.MjSpec.from_file(str(MACHINE_XML))
             spec.meshdir = str((MACHINE_XML.parent / spec.meshdir).resolve())
         else:
-            assets = {name + ".stl": mesh.export(file_type="stl") for name, mesh in meshes(geometry).items()}
+            assets = {name + ".stl": data for name, data in meshes(geometry).items()}
             spec = mujoco.MjSpec.from_string(xml, assets=assets)
             spec.meshdir = ""
         specs["file"] = spec

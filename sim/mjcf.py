@@ -1,7 +1,7 @@
 """The MJCF of the micro-CMM, generated from the :class:`kinematics.Geometry`.
 
 ``models/tetracmm/tetracmm.xml`` (the machine), ``scene.xml`` (machine + floor, light,
-reference balls) and ``assets/*.stl`` (trimesh meshes) are written by
+reference balls) and ``assets/*.stl`` (trimesh's shapes, :mod:`sim._meshes`) are written by
 :func:`write_model` from ``models/machine.toml``; a test fails if the committed files differ
 from what this module writes. Regenerate with ``python -m sim.mjcf``.
 
@@ -46,6 +46,7 @@ import numpy as np
 
 from kinematics import LEGS, ConfigError, Geometry, home_pose, load_geometry
 
+from . import _meshes
 from .elastic import BEARING_JOINTS, BEND_JOINTS, HINGE_AXES, elastic_legs, home_springs, leg_root_check, mass_properties
 from .quaternions import quat_to_matrix, quat_z_to, rotation_to_quat  # noqa: F401  (machine.py imports one here)
 
@@ -203,24 +204,21 @@ def _frame_pose(g: Geometry):
 
 
 def meshes(geometry: Geometry) -> dict:
-    """The machine's meshes as ``trimesh.Trimesh`` in their part frames, by asset name."""
-    import trimesh
-
+    """The machine's meshes in their part frames as binary STL, by asset name: trimesh's annuli and
+    boxes and its STL export, made in numpy (:mod:`sim._meshes`, the same bytes; no trimesh import)."""
     tube = geometry.physics.legs  # the machine file's leg tubes: section and extent from the apex
     s0, s1 = tube.extent
     r_out = tube.outer_diameter / 2
-    leg = trimesh.creation.annulus(r_min=r_out - tube.wall, r_max=r_out, height=s1 - s0, sections=24)
-    leg.apply_translation([0, 0, (s0 + s1) / 2])
-    runner = trimesh.creation.annulus(r_min=r_out + 0.001, r_max=r_out + 0.001 + RUNNER_WALL,
-                                      height=2 * RUNNER_HALF, sections=24)
-    carriage = trimesh.creation.box(CARRIAGE_SIZE)
+    v, f = _meshes.annulus(r_out - tube.wall, r_out, s1 - s0, 24)
+    leg = _meshes.stl(v + np.array([0.0, 0.0, (s0 + s1) / 2]), f)
+    runner = _meshes.stl(*_meshes.annulus(r_out + 0.001, r_out + 0.001 + RUNNER_WALL, 2 * RUNNER_HALF, 24))
+    carriage = _meshes.stl(*_meshes.box(CARRIAGE_SIZE))
     lo, hi = geometry.motor_stroke
     rail_len = hi - lo + 2 * RAIL_MARGIN
-    rail = trimesh.creation.box((RAIL_SIZE[0], RAIL_SIZE[1], rail_len))
+    rail = _meshes.stl(*_meshes.box((RAIL_SIZE[0], RAIL_SIZE[1], rail_len)))
     radius = float(np.mean(np.linalg.norm(geometry.pivot_home[:, :2], axis=1)))
     r_in = radius + RAIL_OFFSET - BASE_WIDTH / 2
-    base = trimesh.creation.annulus(r_min=r_in, r_max=r_in + BASE_WIDTH, height=BASE_THICK,
-                                    sections=48)
+    base = _meshes.stl(*_meshes.annulus(r_in, r_in + BASE_WIDTH, BASE_THICK, 48))
     return {"leg": leg, "runner": runner, "carriage": carriage, "rail": rail, "base": base}
 
 
@@ -427,8 +425,8 @@ def generated_files(geometry: Geometry | None = None, settings: ModelSettings = 
     """Every generated file as ``{path relative to models/tetracmm: bytes}``."""
     geometry = load_geometry() if geometry is None else geometry
     files = {"tetracmm.xml": machine_xml(geometry, settings).encode(), "scene.xml": scene_xml(geometry).encode()}
-    for name, mesh in meshes(geometry).items():
-        files[f"assets/{name}.stl"] = mesh.export(file_type="stl")
+    for name, data in meshes(geometry).items():
+        files[f"assets/{name}.stl"] = data
     return files
 
 

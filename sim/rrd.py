@@ -52,63 +52,12 @@ __all__ = ["write_rrd", "log_run", "log_elastic", "log_vibration", "VIBRATION_MA
 APPLICATION_ID = "tetracmm"
 
 
-def _icosphere(subdivisions: int, radius: float):
-    """A sphere's surface: the icosahedron (trimesh's, its vertices on the unit sphere) with each
-    triangle split into four at its edges' midpoints ``subdivisions`` times, every vertex moved
-    onto the sphere after each split, as ``trimesh.creation.icosphere`` makes it (the same
-    vertices and triangles, outward; tests/test_rrd.py). Returns (V (n, 3), F (m, 3) int64)."""
-    t = (1.0 + 5.0 ** 0.5) / 2.0
-    a, b = 1.0 / (1.0 + t * t) ** 0.5, t / (1.0 + t * t) ** 0.5
-    v = np.array([[-a, b, 0], [a, b, 0], [-a, -b, 0], [a, -b, 0], [0, -a, b], [0, a, b], [0, -a, -b],
-                  [0, a, -b], [b, 0, -a], [b, 0, a], [-b, 0, -a], [-b, 0, a]], dtype=float)
-    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
-                  [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
-                  [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], dtype=np.int64)
-    for _ in range(int(subdivisions)):
-        edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-        unique, inverse = np.unique(edges, axis=0, return_inverse=True)
-        mid = 0.5 * (v[unique[:, 0]] + v[unique[:, 1]])
-        m = len(v) + inverse.reshape(3, -1)  # the midpoints of each face's edges ab, bc, ca
-        ab, bc, ca = m
-        f = np.concatenate([np.stack([f[:, 0], ab, ca], -1), np.stack([ab, f[:, 1], bc], -1),
-                            np.stack([ca, bc, f[:, 2]], -1), np.stack([ab, bc, ca], -1)])
-        v = np.concatenate([v, mid])
-        v = v / np.linalg.norm(v, axis=-1, keepdims=True)
-    return v * float(radius), f
-
-
-def _cylinder(radius: float, height: float, sections: int):
-    """A closed cylinder along z centred at the origin: the two caps' centres, ``sections`` points
-    on each rim (at 2 pi k / sections from +x), the caps as fans and the side as quads split in
-    two (each by its diagonal from the bottom rim's next point to the top rim's point), outward, as ``trimesh.creation.cylinder`` makes it (the same vertices and triangles;
-    tests/test_rrd.py). Returns (V (2 sections + 2, 3), F (4 sections, 3) int64)."""
-    n = int(sections)
-    ang = np.linspace(0.0, 2.0 * np.pi, n + 1)[:-1]
-    ring = np.stack([radius * np.cos(ang), radius * np.sin(ang)], -1)
-    h = 0.5 * abs(float(height))
-    v = np.concatenate([[[0.0, 0.0, -h], [0.0, 0.0, h]], np.c_[ring, np.full(n, -h)], np.c_[ring, np.full(n, h)]])
-    k = np.arange(n)
-    lo, hi, lo1, hi1 = 2 + k, 2 + n + k, 2 + (k + 1) % n, 2 + n + (k + 1) % n
-    f = np.concatenate([np.stack([np.zeros(n, np.int64), lo1, lo], -1), np.stack([lo, lo1, hi], -1),
-                        np.stack([hi, lo1, hi1], -1), np.stack([np.ones(n, np.int64), hi, hi1], -1)])
-    return v, f.astype(np.int64)
-
-
-def _box(extents):
-    """A box centred at the origin with edges ``extents`` (3,): its 8 corners and 12 triangles,
-    outward, as ``trimesh.creation.box`` (tests/test_rrd.py). Returns (V (8, 3), F (12, 3) int64)."""
-    e = 0.5 * np.asarray(extents, float)
-    corner = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)  # index 4i+2j+k
-    f = np.array([[1, 3, 0], [4, 1, 0], [0, 3, 2], [2, 4, 0], [1, 7, 3], [5, 1, 4], [5, 7, 1], [3, 7, 2],
-                  [6, 4, 2], [2, 7, 6], [6, 5, 4], [7, 5, 6]], dtype=np.int64)
-    return corner * e, f
-
-
 def _geom_mesh(model, gid):
-    """A geom's surface (vertices in its own frame, faces) or None for types not drawn. The
-    primitives are made here in numpy (:func:`_icosphere`, :func:`_cylinder`, :func:`_box`, trimesh's
-    shapes without importing trimesh, ~0.5 s)."""
+    """A geom's surface (vertices in its own frame, faces) or None for types not drawn (the
+    primitives trimesh's shapes, made in numpy by :mod:`sim._meshes`)."""
     import mujoco
+
+    from . import _meshes
 
     t = model.geom_type[gid]
     size = model.geom_size[gid]
@@ -118,11 +67,11 @@ def _geom_mesh(model, gid):
         fa, fn = model.mesh_faceadr[mid], model.mesh_facenum[mid]
         return model.mesh_vert[va:va + vn].astype(float), model.mesh_face[fa:fa + fn].astype(np.int64)
     if t == mujoco.mjtGeom.mjGEOM_SPHERE:
-        return _icosphere(2, size[0])
+        return _meshes.icosphere(2, size[0])
     if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
-        return _cylinder(size[0], 2 * size[1], 24)
+        return _meshes.cylinder(size[0], 2 * size[1], 24)
     if t == mujoco.mjtGeom.mjGEOM_BOX:
-        return _box(2 * size[:3])
+        return _meshes.box(2 * size[:3])[:2]
     return None
 
 
