@@ -287,16 +287,21 @@ def log_elastic(rec, shapes, unloaded, unloaded_tips, sag, magnification: float,
     rec.log(f"{root}/note", rr.TextDocument(f"Leg shapes and sag vectors magnified {magnification:g} times "
                                             "(the twin's deflection; positions true)."), static=True)
     colors = [[230, 120, 40], [60, 160, 230], [120, 200, 80]]
-    for k in range(n):
-        rec.set_time("point", sequence=k + 1)
-        origin = unloaded_tips[k]
-        rec.log(f"{root}/legs", rr.LineStrips3D(list(shapes[k]), colors=colors, radii=0.002))
-        rec.log(f"{root}/legs_unloaded", rr.LineStrips3D(list(unloaded[k]), colors=[[150, 150, 150]] * 3,
-                                                           radii=0.001))
-        rec.log(f"{root}/sag", rr.Arrows3D(origins=[origin], vectors=[magnification * sag[k]], colors=[[220, 30, 30]],
-                                           labels=[labels[k] if labels is not None else str(k + 1)]))
-        rec.log(f"{root}/tip", rr.Points3D([origin + magnification * sag[k]], radii=0.003, colors=[[220, 30, 30]]))
+    # one row per configuration on the point timeline, all sent at once (a log call per row and
+    # entity cost 120 calls at the 30 points)
     idx = [rr.TimeColumn("point", sequence=np.arange(1, n + 1))]
+    tips = np.asarray(unloaded_tips, dtype=float)
+    vectors = magnification * np.asarray(sag, dtype=float)
+    red = [[220, 30, 30]] * n
+    for name, legs, color, radius in (("legs", shapes, colors, 0.002), ("legs_unloaded", unloaded, [[150, 150, 150]] * 3, 0.001)):
+        per_leg = rr.LineStrips3D.columns(strips=[leg for k in range(n) for leg in legs[k]], colors=color * n)
+        rec.send_columns(f"{root}/{name}", indexes=idx, columns=[
+            *per_leg.partition([3] * n), *rr.LineStrips3D.columns(radii=[radius] * n)])  # one radius a row
+    rec.send_columns(f"{root}/sag", indexes=idx, columns=rr.Arrows3D.columns(
+        origins=tips, vectors=vectors, colors=red,
+        labels=[labels[k] if labels is not None else str(k + 1) for k in range(n)]))
+    rec.send_columns(f"{root}/tip", indexes=idx, columns=rr.Points3D.columns(
+        positions=tips + vectors, radii=[0.003] * n, colors=red))
     for a, name in enumerate("xyz"):
         rec.send_columns(f"elastic/sag_{name}_m", indexes=idx,
                          columns=rr.Scalars.columns(scalars=np.asarray(sag[:, a], dtype=np.float64)))
