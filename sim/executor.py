@@ -91,7 +91,11 @@ def _worker_threads(n: int) -> None:
     not running: about 2x the CPU of the same work on one thread (the workspace's flood fill
     beside the other tasks, measured). Results do not change: each point of a kernel is
     computed alone. numba reads the variable at its import (after the fork); if it is imported
-    already, its setting is changed."""
+    already, its setting is changed. A smaller ``NUMBA_NUM_THREADS`` set by the user is kept."""
+    try:
+        n = max(1, min(n, int(os.environ.get("NUMBA_NUM_THREADS", n))))
+    except ValueError:  # not a number: numba's own error at its import, as without this
+        return
     os.environ["NUMBA_NUM_THREADS"] = str(n)
     if "numba" in sys.modules:
         sys.modules["numba"].set_num_threads(min(n, sys.modules["numba"].config.NUMBA_NUM_THREADS))

@@ -196,3 +196,16 @@ def test_each_local_worker_gets_its_share_of_the_cores_for_its_kernels():
         with executor(2) as ex:
             assert ex.map(_kernel_threads, [0, 1]) == [(share, str(share))] * 2
         _parallel_kernel(0)
+
+
+def test_a_smaller_numba_thread_count_set_by_the_user_is_kept(monkeypatch):
+    """The worker initializer lowers NUMBA_NUM_THREADS to the worker's share, never raises it."""
+    from sim.executor import _worker_threads
+
+    monkeypatch.delitem(sys.modules, "numba", raising=False)  # as in a worker before numba loads (restored after)
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    _worker_threads(4)
+    assert os.environ["NUMBA_NUM_THREADS"] == "1"
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "8")
+    _worker_threads(2)
+    assert os.environ["NUMBA_NUM_THREADS"] == "2"
