@@ -96,19 +96,28 @@ def run(args) -> int:
         warm = threading.Thread(target=_import_recording_modules, daemon=True) if draw else None
         if warm is not None:
             warm.start()
+        recording = {}
+
+        def log_nominal_early(nominal):  # on a thread of run_validation, as soon as the nominal run is back
+            from sim.validation import ValidationRecording
+
+            warm.join()
+            rec = ValidationRecording(stage / "validation.rrd", g, outputs.run_id)
+            rec.log_nominal(nominal)  # the recording's largest part, now instead of in the tail
+            recording["rec"] = rec
         result = run_validation(g, machines=args.machines, seed=args.seed, points=points,
                                 configurations=args.configurations, mc_trials=args.mc, modes=modes,
                                 executor=parallel, progress=progress, points30=p30_task,
                                 en_machines=args.en_machines, sources=args.sources,
                                 elastic_machines=min(ELASTIC_MACHINES, args.machines) if args.elastic_machines is None
-                                else args.elastic_machines)
+                                else args.elastic_machines, on_nominal=log_nominal_early if warm is not None else None)
         ws = ws_task.result() if ws_task is not None else compute_workspace(
             g, progress=lambda d, t: progress("workspace (Fig 10)", d, t))
         for bar in bars.values():
             bar.close()
         if warm is not None:
             warm.join()
-        figures = _outputs(result, ws, points, g, stage, outputs.run_id, drawn=draw)
+        figures = _outputs(result, ws, points, g, stage, outputs.run_id, drawn=draw, recording=recording.get("rec"))
         run_record = {k: v for k, v in outputs.manifest().items() if k != "files"}
         (stage / "report.md").write_text(render_report(result, figures, run=run_record))
         data = result.to_dict()
@@ -171,9 +180,10 @@ def _workspace_points30_and_figures(g, points, seed, mc_trials, out, mode="encod
     return ws, p30
 
 
-def _outputs(result, ws, points, g, out, run_id, drawn=False):
+def _outputs(result, ws, points, g, out, run_id, drawn=False, recording=None):
     """The figures and the recording (its id the run's), written here (the figures only if not
-    ``drawn`` already by their task). Returns the figures' {caption: file name}."""
+    ``drawn`` already by their task; the recording into ``recording`` if it was opened already, a
+    ``sim.validation.ValidationRecording``). Returns the figures' {caption: file name}."""
     from sim.validation import write_validation_rrd
 
     from .figures import workspace_figure
@@ -189,5 +199,5 @@ def _outputs(result, ws, points, g, out, run_id, drawn=False):
         "Fig 13: AM versus MC": (am_vs_mc_figure, (p30.budget, out / "fig13_am_vs_mc.png"), {}),
     }
     figures = {k: (a[1] if drawn else fn(*a, **kw)).name for k, (fn, a, kw) in jobs.items()}
-    write_validation_rrd(out / "validation.rrd", result, g, recording_id=run_id)
+    write_validation_rrd(out / "validation.rrd", result, g, recording_id=run_id, recording=recording)
     return figures

@@ -23,7 +23,7 @@ from .elastic import (COMPENSATION_LIMIT, COMPLIANCE_LIMIT, ELASTIC_COLUMN_DELTA
 from .ensemble import (CHUNK_MACHINES, ENSEMBLE_SOURCES, EnsembleCheck, ModelAgreement, ensemble_check,
                        ensemble_errors, ensemble_inputs, machine_errors, machine_temperature, machine_tubes,
                        ratio_interval, ENSEMBLE_FRAMES)
-from .log import write_validation_rrd
+from .log import ValidationRecording, write_validation_rrd
 from .nominal import PAPER_GAIN_LIMIT, NominalAgreement, nominal_agreement
 from .points30 import POINTS30_CONFIDENCE, Points30, normalised_chi2, points30_experiment
 from .run import DEFAULT_MACHINES, ELASTIC_MACHINES, FINDING_VARIANTS, Validation, elastic_ensemble_modes, run_validation
@@ -39,7 +39,7 @@ __all__ = [
     "column_task", "realised_inputs", "COMPONENT_SEED", "CHECKED_PARAMETERS", "component_parameter", "single_component",
     "CHUNK_MACHINES", "ENSEMBLE_SOURCES", "EnsembleCheck", "ModelAgreement", "ensemble_check", "ensemble_errors",
     "ensemble_inputs", "machine_errors", "machine_temperature", "machine_tubes", "ratio_interval", "ENSEMBLE_FRAMES",
-    "write_validation_rrd",
+    "write_validation_rrd", "ValidationRecording",
     "PAPER_GAIN_LIMIT", "NominalAgreement", "nominal_agreement",
     "POINTS30_CONFIDENCE", "Points30", "normalised_chi2", "points30_experiment",
     "DEFAULT_MACHINES", "ELASTIC_MACHINES", "FINDING_VARIANTS", "Validation", "elastic_ensemble_modes", "run_validation",

@@ -245,7 +245,8 @@ def _here(geometry, tips, values, sources):
 def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed: int = 0, points=None,
                    configurations: int = 200, mc_trials: int = 10_000, values=("actual", "design"),
                    modes=("encoder",), executor=None, progress=None, points30=None,
-                   en_machines: int = 20, sources: str = "table", elastic_machines: int = ELASTIC_MACHINES) -> Validation:
+                   en_machines: int = 20, sources: str = "table", elastic_machines: int = ELASTIC_MACHINES,
+                   on_nominal=None) -> Validation:
     """Run every check. ``points``: the measuring points (default the 30 of
     :func:`kinematics.measuring_points`); ``modes``: the measuring modes of the ensembles and
     the 30-point experiments (the first one's is ``points30``, Figs 12 and 13; the nominal
@@ -265,7 +266,9 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
     ensembles on the elastic-thermal twin (``frame="elastic"``: the physical machine with its tubes
     drawn, every estimate compensated; :func:`elastic_ensemble_modes`) of ``elastic_machines``
     machines each (0 leaves them out; :data:`ELASTIC_MACHINES`). The other checks are the same
-    either way."""
+    either way. ``on_nominal(nominal)``: called with the nominal agreement as soon as it is done
+    (with an executor on a thread of this process while the other checks run, e.g. to log it;
+    its error is raised here), before this returns."""
     if not (isinstance(en_machines, (int, np.integer)) and en_machines >= 0):
         raise SimInputError(f"en_machines must be an integer >= 0, got {en_machines!r}")
     if sources not in SOURCE_SETS:
@@ -320,17 +323,21 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
         # ensembles' AM and MC below (the workers never wait for this process). The E_n coverage's
         # shared uncalibrated U on a second thread, now, while this process would wait for the
         # ensembles' first machines, not after the last task (it was most of the tail: ~0.3 s of
-        # one core with the other idle). Their progress is shown when they are done (two bars drawn
-        # from two threads would garble the line); on an interrupt these threads are not waited for.
-        here = ThreadPoolExecutor(2)
+        # one core with the other idle); ``on_nominal`` on a third. Their progress is shown when they
+        # are done (two bars drawn from two threads would garble the line); on an interrupt these
+        # threads are not waited for.
+        here = ThreadPoolExecutor(3)
         try:
             columns_f = here.submit(column_check, geometry, tips, executor=executor)
             en_f = here.submit(en.result) if en is not None else None
+            hook_f = here.submit(lambda: on_nominal(nominal_f.result())) if on_nominal is not None else None
             thermal, bounds = _here(geometry, tips, values, sources)  # while the workers run the tasks
             ensembles = sum((checks(t, pending[t]) for t in values), ())
             elastic_ens = sum((elastic_checks(t, pending_el[t]) for t in pending_el), ())
             columns = columns_f.result()
             en = en_f.result() if en_f is not None else None
+            if hook_f is not None:
+                hook_f.result()
         finally:
             here.shutdown(wait=False, cancel_futures=True)
         if progress is not None:
@@ -342,6 +349,8 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
         elastic = elastic_f.result()
     else:
         nominal = nominal_agreement(geometry, configurations=configurations, seed=seed)
+        if on_nominal is not None:
+            on_nominal(nominal)
         columns = column_check(geometry, tips, progress=stage("column check"))
         motors = inverse(geometry, tips)
         ensembles = sum((checks(t, ensemble_errors(geometry, motors, values=t, machines=machines, seed=seed,
