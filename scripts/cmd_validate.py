@@ -113,6 +113,7 @@ def run(args) -> int:
                                 else args.elastic_machines, on_nominal=log_nominal_early if warm is not None else None)
         ws = ws_task.result() if ws_task is not None else compute_workspace(
             g, progress=lambda d, t: progress("workspace (Fig 10)", d, t))
+        ex.release()  # every task is done: the workers exit while the files are written
         for bar in bars.values():
             bar.close()
         if warm is not None:

@@ -201,6 +201,15 @@ class Executor:
         futures = [self.submit(fn, t, *args) for t in tasks]
         return gather(futures, progress)
 
+    def release(self) -> None:
+        """No more tasks (every result is in): local workers are told to exit and do so while this
+        process goes on (a worker's exit takes ~0.1 s); the interpreter's exit waits for them.
+        ``close()`` then has nothing to wait for; a task submitted after runs here. A Dask client is
+        closed by ``close()``."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False)
+            self._pool = None
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)

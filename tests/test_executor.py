@@ -209,3 +209,29 @@ def test_a_smaller_numba_thread_count_set_by_the_user_is_kept(monkeypatch):
     monkeypatch.setenv("NUMBA_NUM_THREADS", "8")
     _worker_threads(2)
     assert os.environ["NUMBA_NUM_THREADS"] == "2"
+
+
+def test_released_workers_exit_while_this_process_goes_on():
+    """release(): the local workers exit without this process waiting for them; a later task runs here."""
+    with executor(2) as ex:
+        pids = set(ex.map(_worker_pid, range(4)))
+        assert os.getpid() not in pids and len(pids) >= 1
+        ex.release()
+        assert ex.submit(_worker_pid, 0).result() == os.getpid()
+    deadline = time.time() + 30
+    while time.time() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.05)
+    assert not any(_alive(p) for p in pids)
+
+
+def _worker_pid(_):
+    return os.getpid()
+
+
+def _alive(pid):
+    """The process runs (Linux: a zombie, exited but not yet reaped, counts as gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except OSError:
+        return False
