@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import threading
 from pathlib import Path
 
@@ -61,6 +62,9 @@ def run(args) -> int:
         raise UsageError(f"--elastic-machines must be 0 or >= 10, got {args.elastic_machines}")
     if args.elastic_machines is not None and args.sources != "all":
         raise UsageError("--elastic-machines needs --sources all (the elastic-thermal twin holds every source)")
+    # nothing here renders with MuJoCo: its import then skips loading GLFW for a GL context (~0.15 s
+    # before the workers start); a MUJOCO_GL set by the user is kept
+    os.environ.setdefault("MUJOCO_GL", "disable")
     from kinematics import compute_workspace, measuring_points
     from sim.validation import ELASTIC_MACHINES, run_validation
 
@@ -92,19 +96,29 @@ def run(args) -> int:
         warm = threading.Thread(target=_import_recording_modules, daemon=True) if draw else None
         if warm is not None:
             warm.start()
+        recording = {}
+
+        def log_nominal_early(nominal):  # on a thread of run_validation, as soon as the nominal run is back
+            from sim.validation import ValidationRecording
+
+            warm.join()
+            rec = ValidationRecording(stage / "validation.rrd", g, outputs.run_id)
+            rec.log_nominal(nominal)  # the recording's largest part, now instead of in the tail
+            recording["rec"] = rec
         result = run_validation(g, machines=args.machines, seed=args.seed, points=points,
                                 configurations=args.configurations, mc_trials=args.mc, modes=modes,
                                 executor=parallel, progress=progress, points30=p30_task,
                                 en_machines=args.en_machines, sources=args.sources,
                                 elastic_machines=min(ELASTIC_MACHINES, args.machines) if args.elastic_machines is None
-                                else args.elastic_machines)
+                                else args.elastic_machines, on_nominal=log_nominal_early if warm is not None else None)
         ws = ws_task.result() if ws_task is not None else compute_workspace(
             g, progress=lambda d, t: progress("workspace (Fig 10)", d, t))
+        ex.release()  # every task is done: the workers exit while the files are written
         for bar in bars.values():
             bar.close()
         if warm is not None:
             warm.join()
-        figures = _outputs(result, ws, points, g, stage, outputs.run_id, drawn=draw)
+        figures = _outputs(result, ws, points, g, stage, outputs.run_id, drawn=draw, recording=recording.get("rec"))
         run_record = {k: v for k, v in outputs.manifest().items() if k != "files"}
         (stage / "report.md").write_text(render_report(result, figures, run=run_record))
         data = result.to_dict()
@@ -132,17 +146,21 @@ class _Part:
 
 
 def _import_recording_modules() -> None:
-    """Load what writing the recording needs (rerun, pyarrow for its blueprint, trimesh for the
-    machine's meshes: ~1.5 s). scipy.special first: the main thread's first scipy import (the
-    checks' chi-square intervals) is that module, and trimesh imports a good part of scipy; with
-    scipy.special loaded here first, the main thread at most waits for that one module's lock
-    while holding none (two threads each holding one scipy module and waiting for the other's
-    could deadlock)."""
+    """Load what writing the recording needs (rerun, and pyarrow for its blueprint; pyarrow imports
+    pandas at its first array if pandas is installed: ~0.6 s in all). The machine's meshes need no
+    trimesh (sim.rrd makes its primitives). scipy.special first: the main thread's first scipy import
+    (the checks' chi-square intervals) is that module; with it loaded here first, the main thread at
+    most waits for that one module's lock while holding none (two threads each holding one module
+    and waiting for the other's could deadlock)."""
+    import importlib.util
+
     import scipy.special  # noqa: F401
     import pyarrow  # noqa: F401
     import rerun  # noqa: F401
     import rerun.blueprint  # noqa: F401
-    import trimesh  # noqa: F401
+
+    if importlib.util.find_spec("pandas") is not None:
+        import pandas  # noqa: F401
 
 
 def _workspace_points30_and_figures(g, points, seed, mc_trials, out, mode="encoder"):
@@ -163,9 +181,10 @@ def _workspace_points30_and_figures(g, points, seed, mc_trials, out, mode="encod
     return ws, p30
 
 
-def _outputs(result, ws, points, g, out, run_id, drawn=False):
+def _outputs(result, ws, points, g, out, run_id, drawn=False, recording=None):
     """The figures and the recording (its id the run's), written here (the figures only if not
-    ``drawn`` already by their task). Returns the figures' {caption: file name}."""
+    ``drawn`` already by their task; the recording into ``recording`` if it was opened already, a
+    ``sim.validation.ValidationRecording``). Returns the figures' {caption: file name}."""
     from sim.validation import write_validation_rrd
 
     from .figures import workspace_figure
@@ -181,5 +200,5 @@ def _outputs(result, ws, points, g, out, run_id, drawn=False):
         "Fig 13: AM versus MC": (am_vs_mc_figure, (p30.budget, out / "fig13_am_vs_mc.png"), {}),
     }
     figures = {k: (a[1] if drawn else fn(*a, **kw)).name for k, (fn, a, kw) in jobs.items()}
-    write_validation_rrd(out / "validation.rrd", result, g, recording_id=run_id)
+    write_validation_rrd(out / "validation.rrd", result, g, recording_id=run_id, recording=recording)
     return figures

@@ -53,9 +53,11 @@ APPLICATION_ID = "tetracmm"
 
 
 def _geom_mesh(model, gid):
-    """A geom's surface (vertices in its own frame, faces) or None for types not drawn."""
+    """A geom's surface (vertices in its own frame, faces) or None for types not drawn (the
+    primitives trimesh's shapes, made in numpy by :mod:`sim._meshes`)."""
     import mujoco
-    import trimesh
+
+    from . import _meshes
 
     t = model.geom_type[gid]
     size = model.geom_size[gid]
@@ -65,14 +67,12 @@ def _geom_mesh(model, gid):
         fa, fn = model.mesh_faceadr[mid], model.mesh_facenum[mid]
         return model.mesh_vert[va:va + vn].astype(float), model.mesh_face[fa:fa + fn].astype(np.int64)
     if t == mujoco.mjtGeom.mjGEOM_SPHERE:
-        m = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
-    elif t == mujoco.mjtGeom.mjGEOM_CYLINDER:
-        m = trimesh.creation.cylinder(radius=size[0], height=2 * size[1], sections=24)
-    elif t == mujoco.mjtGeom.mjGEOM_BOX:
-        m = trimesh.creation.box(2 * size[:3])
-    else:
-        return None
-    return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+        return _meshes.icosphere(2, size[0])
+    if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        return _meshes.cylinder(size[0], 2 * size[1], 24)
+    if t == mujoco.mjtGeom.mjGEOM_BOX:
+        return _meshes.box(2 * size[:3])[:2]
+    return None
 
 
 def body_meshes(model, groups=(0, 1, 2)) -> dict:
@@ -287,16 +287,21 @@ def log_elastic(rec, shapes, unloaded, unloaded_tips, sag, magnification: float,
     rec.log(f"{root}/note", rr.TextDocument(f"Leg shapes and sag vectors magnified {magnification:g} times "
                                             "(the twin's deflection; positions true)."), static=True)
     colors = [[230, 120, 40], [60, 160, 230], [120, 200, 80]]
-    for k in range(n):
-        rec.set_time("point", sequence=k + 1)
-        origin = unloaded_tips[k]
-        rec.log(f"{root}/legs", rr.LineStrips3D(list(shapes[k]), colors=colors, radii=0.002))
-        rec.log(f"{root}/legs_unloaded", rr.LineStrips3D(list(unloaded[k]), colors=[[150, 150, 150]] * 3,
-                                                           radii=0.001))
-        rec.log(f"{root}/sag", rr.Arrows3D(origins=[origin], vectors=[magnification * sag[k]], colors=[[220, 30, 30]],
-                                           labels=[labels[k] if labels is not None else str(k + 1)]))
-        rec.log(f"{root}/tip", rr.Points3D([origin + magnification * sag[k]], radii=0.003, colors=[[220, 30, 30]]))
+    # one row per configuration on the point timeline, all sent at once (a log call per row and
+    # entity cost 120 calls at the 30 points)
     idx = [rr.TimeColumn("point", sequence=np.arange(1, n + 1))]
+    tips = np.asarray(unloaded_tips, dtype=float)
+    vectors = magnification * np.asarray(sag, dtype=float)
+    red = [[220, 30, 30]] * n
+    for name, legs, color, radius in (("legs", shapes, colors, 0.002), ("legs_unloaded", unloaded, [[150, 150, 150]] * 3, 0.001)):
+        per_leg = rr.LineStrips3D.columns(strips=[leg for k in range(n) for leg in legs[k]], colors=color * n)
+        rec.send_columns(f"{root}/{name}", indexes=idx, columns=[
+            *per_leg.partition([3] * n), *rr.LineStrips3D.columns(radii=[radius] * n)])  # one radius a row
+    rec.send_columns(f"{root}/sag", indexes=idx, columns=rr.Arrows3D.columns(
+        origins=tips, vectors=vectors, colors=red,
+        labels=[labels[k] if labels is not None else str(k + 1) for k in range(n)]))
+    rec.send_columns(f"{root}/tip", indexes=idx, columns=rr.Points3D.columns(
+        positions=tips + vectors, radii=[0.003] * n, colors=red))
     for a, name in enumerate("xyz"):
         rec.send_columns(f"elastic/sag_{name}_m", indexes=idx,
                          columns=rr.Scalars.columns(scalars=np.asarray(sag[:, a], dtype=np.float64)))

@@ -174,3 +174,64 @@ def test_workers_fork_beside_a_fork_safe_thread_only():
             assert method == ("fork" if safe else "forkserver")
         else:
             assert method == "forkserver"
+
+
+def _kernel_threads(_):
+    """A worker's numba threads after one of its parallel kernels ran (the kernel loads numba)."""
+    import numba
+
+    _parallel_kernel(0)
+    return numba.get_num_threads(), os.environ.get("NUMBA_NUM_THREADS")
+
+
+def test_each_local_worker_gets_its_share_of_the_cores_for_its_kernels():
+    """Two workers on this machine's cores: each worker's parallel kernels run on cores // 2
+    threads (at least 1), not on every core (which oversubscribes them), whether the worker was
+    forked before numba loaded here or came from a fork server after; the results are the same."""
+    from sim.executor import _threads_per_worker, default_workers
+
+    share = max(1, default_workers() // 2)
+    assert _threads_per_worker(2) == share and _threads_per_worker(1) == default_workers()
+    for _ in range(2):  # the second time numba's pool runs here: a fork server's workers
+        with executor(2) as ex:
+            assert ex.map(_kernel_threads, [0, 1]) == [(share, str(share))] * 2
+        _parallel_kernel(0)
+
+
+def test_a_smaller_numba_thread_count_set_by_the_user_is_kept(monkeypatch):
+    """The worker initializer lowers NUMBA_NUM_THREADS to the worker's share, never raises it."""
+    from sim.executor import _worker_threads
+
+    monkeypatch.delitem(sys.modules, "numba", raising=False)  # as in a worker before numba loads (restored after)
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    _worker_threads(4)
+    assert os.environ["NUMBA_NUM_THREADS"] == "1"
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "8")
+    _worker_threads(2)
+    assert os.environ["NUMBA_NUM_THREADS"] == "2"
+
+
+def test_released_workers_exit_while_this_process_goes_on():
+    """release(): the local workers exit without this process waiting for them; a later task runs here."""
+    with executor(2) as ex:
+        pids = set(ex.map(_worker_pid, range(4)))
+        assert os.getpid() not in pids and len(pids) >= 1
+        ex.release()
+        assert ex.submit(_worker_pid, 0).result() == os.getpid()
+    deadline = time.time() + 30
+    while time.time() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.05)
+    assert not any(_alive(p) for p in pids)
+
+
+def _worker_pid(_):
+    return os.getpid()
+
+
+def _alive(pid):
+    """The process runs (Linux: a zombie, exited but not yet reaped, counts as gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except OSError:
+        return False
