@@ -87,7 +87,8 @@ def headline_table(v) -> str:
         rows.append(f"| E_n coverage, {en.settings['values']} values ({c0.machines} machines, "
                     f"{', '.join(_STATE_NAMES.get(s, s) for s in states)}) | fraction with \\|E_n\\| ≤ 1: "
                     + ", ".join(f"{c.task} {c.fraction_within:.2f}" for c in en.checks)
-                    + f" | in the binomial 99 % interval about 0.95, {c0.interval99[0]:.2f} .. {c0.interval99[1]:.2f}"
+                    + f" | in the 99 % interval of the count each U claims (about {c0.claimed.mean():.4f}), "
+                    f"{c0.interval99[0]:.2f} .. {c0.interval99[1]:.2f}"
                     f" | {_mark(en.passed)} |")
     for name, f in v.findings.items():
         lo_r, hi_r = f["ratio_sim_over_am_range"]
@@ -361,7 +362,8 @@ def render_report(v, figures: dict, run: dict | None = None) -> str:
                 "Each estimate's expanded uncertainty U (k = 2) is the virtual CMM's "
                 "(`errors.metrology.task_uncertainty`, the machine's state of knowledge from Table 1, "
                 f"{' / '.join(str(n) for n in sorted(set(en.settings['trials_nominal'].values())))} trials per task). E_n = (estimate − true) / U; the fraction "
-                "with \\|E_n\\| ≤ 1 must lie in the binomial 99 % interval about 0.95. The full check "
+                "with \\|E_n\\| ≤ 1 must lie in the 99 % interval of the count the statements claim (each U's own "
+                "trials' fraction within U, 0.9545 for a normal output: a k = 2 statement is not a 95 % one). The full check "
                 "(200 machines, uncalibrated and calibrated on the twin): `tetracmm uncertainty --validate`.", "",
                 "| task | state | machines | fraction \\|E_n\\| ≤ 1 | 99 % interval | max \\|E_n\\| | median U | "
                 "result |", "|---|---|---|---|---|---|---|---|"]
