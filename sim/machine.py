@@ -23,7 +23,8 @@ import numpy as np
 from kinematics import LEGS, Geometry, forward, lengths_from_lasers, load_geometry, measure
 
 from .exceptions import SimError, SimInputError
-from .mjcf import MACHINE_XML, ModelSettings, machine_xml, meshes, rotation_to_quat
+from .mjcf import MACHINE_XML, ModelSettings, machine_xml, rotation_to_quat
+from .stl import mesh_assets
 from .perturb import Perturbation
 
 __all__ = ["QuasiStatic", "VirtualMachine", "apply_settings", "machine_spec", "frame_variant", "quasi_static",
@@ -105,7 +106,7 @@ def machine_spec(geometry: Geometry, frame: str = "rigid", bearings: bool | None
             spec = mujoco.MjSpec.from_file(str(MACHINE_XML))
             spec.meshdir = str((MACHINE_XML.parent / spec.meshdir).resolve())
         else:
-            assets = {name + ".stl": mesh.export(file_type="stl") for name, mesh in meshes(geometry).items()}
+            assets = mesh_assets(geometry)  # sim.mjcf.meshes' STL bytes, without importing trimesh
             spec = mujoco.MjSpec.from_string(xml, assets=assets)
             spec.meshdir = ""
         specs["file"] = spec
