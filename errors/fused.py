@@ -248,10 +248,30 @@ def _variance_skip(rm, columns=()) -> frozenset:
     return skipped_groups(np.concatenate([used, np.ravel(np.asarray(columns, dtype=np.int64))]))
 
 
+#: rows of a batch whose G :func:`reading_covariance` forms at once (G (rows, 6, N) stays in the
+#: cache: ~1.5x faster than one pass over thousands of rows; row by row the same bits, tested)
+_COV_ROWS = 512
+
+
 def reading_covariance(state: NominalState, model, g=None) -> np.ndarray:
     """C = G A_p G^T + diag(noise^2) (..., 6, 6) m^2 (:class:`ReadingModel` or InputModel).
-    Without ``g``, G's columns of the groups without variance are not formed (:func:`_variance_skip`)."""
+    Without ``g``, G's columns of the groups without variance are not formed (:func:`_variance_skip`),
+    and a long batch (1-D, more than :data:`_COV_ROWS` rows) is formed :data:`_COV_ROWS` rows at a
+    time (the last chunk takes the remainder: never a few rows; each row's operations are its
+    own: the same covariance as one pass, to the bit)."""
     rm = reading_model(model)
+    if g is None and len(state.shape) == 1 and state.shape[0] > _COV_ROWS:
+        n = state.shape[0]
+        out = np.empty((n, 6, 6))
+        starts = list(range(0, n - _COV_ROWS + 1, _COV_ROWS))  # the last chunk takes the remainder
+        for start, stop in zip(starts, starts[1:] + [n]):
+            out[start:stop] = _covariance(state[start:stop], rm)
+        return out
+    return _covariance(state, rm, g)
+
+
+def _covariance(state, rm, g=None):
+    """:func:`reading_covariance` in one pass."""
     g = _reading_jacobian(state, skip=_variance_skip(rm)) if g is None else g
     a = rm.inputs.covariance
     if np.count_nonzero(a - np.diag(np.diag(a))) == 0:

@@ -239,3 +239,27 @@ def test_wanted_columns_are_the_full_jacobians_to_the_bit(geometry, rng, sources
             if mode != "encoder" and cols is asks[0]:  # something is left out there
                 assert {"thermal", "elastic", "components"} <= skipped_groups(cols) <= set(SKIPPABLE)
                 assert np.any(full[..., INDEX.elastic] != 0) or mode == "encoder"
+
+
+@pytest.mark.parametrize("sources", ["table", "all"])
+def test_reading_covariance_in_chunks_is_one_pass_to_the_bit(geometry, rng, sources, monkeypatch):
+    """A long batch's readings' covariance, formed in chunks of rows (the last taking the remainder),
+    is the one pass's to the bit; a chunk size that changed any row would fail it."""
+    import errors.fused as fused
+    from errors import InputModel, reading_covariance, reading_model
+
+    state = NominalState.from_motors(geometry, random_motors(geometry, rng, 1100))
+    rm = reading_model(InputModel.from_table(geometry, "actual", sources=sources))
+    one = fused._covariance(state, rm)
+    assert fused._COV_ROWS < len(state)  # the default chunks this batch (two chunks, the last of 588 rows)
+    chunks = reading_covariance(state, rm)
+    assert np.array_equal(chunks, one)
+    for rows in (64, 100, 333):  # other splits, remainders of every size
+        monkeypatch.setattr(fused, "_COV_ROWS", rows)
+        assert np.array_equal(reading_covariance(state, rm), one), rows
+    # a batch with more than one axis is one pass
+    monkeypatch.setattr(fused, "_COV_ROWS", 8)
+    small = state[:60]
+    two_d = NominalState(geometry, *(a.reshape((6, 10) + a.shape[1:]) for a in
+                                     (small.tip, small.motors, small.pivots, small.lengths)))
+    assert np.array_equal(reading_covariance(two_d, rm).reshape(60, 6, 6), one[:60])
