@@ -81,20 +81,26 @@ class _Work:
         self.step = self.dq[lay.free]
         self.pair = lay.pair
         self.kin, self.integrate = mujoco.mj_kinematics, mujoco.mj_integratePos
+        # the loop residual's buffers: both ends of the three connects (6, 3), the residual (3, 3) and its flat view
+        self._ends = np.empty((len(lay.pair), 3))
+        self._r = np.empty((len(lay.pair) // 2, 3))
+        self._r9 = self._r.reshape(-1)
 
     def solve(self, njinv, has_start: bool = True) -> tuple[float, int]:
         m, d = self.m, self.d
-        kin, integrate, matmul = self.kin, self.integrate, np.matmul
+        kin, integrate, matmul, take, subtract = self.kin, self.integrate, np.matmul, np.take, np.subtract
         sx, q, pair, step, dq = d.site_xpos, d.qpos, self.pair, self.step, self.dq
+        ends, r, r9 = self._ends, self._r, self._r9
+        ends1, ends2 = ends[:len(r)], ends[len(r):]
         tol, max_iter = self.tol, self.max_iter
         floor2, tol2 = (tol * 1e-2) ** 2, tol * tol
         best2, prev2, it, res2 = math.inf, (math.inf if has_start else 0.0), 0, math.inf
         exact = False
         for it in range(max_iter + 1):
             kin(m, d)
-            t = sx[pair]
-            r = t[:3] - t[3:]
-            a = r.ravel().tolist()
+            take(sx, pair, axis=0, out=ends, mode="clip")  # site1 - site2 of each connect, into the buffers
+            subtract(ends1, ends2, out=r)
+            a = r9.tolist()
             res2 = max(a[0] * a[0] + a[1] * a[1] + a[2] * a[2], a[3] * a[3] + a[4] * a[4] + a[5] * a[5],
                        a[6] * a[6] + a[7] * a[7] + a[8] * a[8])
             if res2 <= floor2 or (res2 >= 0.25 * best2 and best2 <= tol2) or it == max_iter:
@@ -108,7 +114,7 @@ class _Work:
                 njinv = -_inverse(d.efc_J[:9 * m.nv].reshape(9, m.nv)[:, self.lay.free])
                 exact = True
             prev2 = res2
-            matmul(njinv, r.reshape(9), out=step)
+            matmul(njinv, r9, out=step)
             integrate(m, q, dq, 1.0)
         res = math.sqrt(res2)
         if not res <= tol:
@@ -256,7 +262,7 @@ class Engine:
         n = len(prep.motors)
         pert = self.loaded
         rand = [i for i in pert.injections if i.has_random] if (random and pert is not None) else []
-        extra, site_writes, generic = _random_plan(m, rand, rng, n)
+        extra, site_writes, generic = _random_plan(m, rand, rng, n, ids["site"])
         held, side, last = self.held_positions(prep, side, last, approach, extra, sides)
         nh = len(lay.held_q)
         start = prep.guess.copy()
@@ -272,6 +278,9 @@ class Engine:
         base = {k: getattr(m, k).copy() for k in ("site_pos", "site_quat", "geom_pos", "geom_quat",
                                                    "body_pos", "body_quat", "jnt_axis")} if generic else None
         site_base = [(sid, sp[sid].copy()) for sid, _ in site_writes]
+        if site_writes:  # every configuration's random site positions in one write: (n, sites, 3)
+            site_ids = np.array([sid for sid, _ in site_writes])
+            site_rows = np.stack([arr for _, arr in site_writes], axis=1)
         sensor_pos, copyto = mujoco.mj_sensorPos, np.copyto
         elastic = lay.elastic is not None
         work = (EquilibriumWork if elastic else _Work)(m, d, lay, tol, max_iter, dq)
@@ -290,8 +299,8 @@ class Engine:
         d.qvel[:] = 0.0
         try:
             for k in range(n):
-                for sid, arr in site_writes:
-                    sp[sid] = arr[k]
+                if site_writes:
+                    sp[site_ids] = site_rows[k]
                 if generic:
                     for inj, block in generic:
                         if inj.source != "em":
@@ -358,7 +367,7 @@ def _check_tip_force(tip_force, n: int):
     return np.broadcast_to(f, (n, 3))
 
 
-def _random_plan(m, rand, rng, n):
+def _random_plan(m, rand, rng, n, site_ids=None):
     """One draw of the random parts for ``n`` configurations, as the reference draws them (per
     configuration, injection by injection, parameter by parameter: one ``standard_normal``
     block in that order). Returns the backlash extras (n, 3), the site writes ``[(site id,
@@ -367,13 +376,13 @@ def _random_plan(m, rand, rng, n):
     extra = np.zeros((n, 3))
     if not rand:
         return extra, [], []
-    sizes = [sum(int(np.prod(v.shape)) for v in i.random.values()) for i in rand]
+    sizes = [sum(v.size for v in i.random.values()) for i in rand]
     draws = rng.standard_normal((n, sum(sizes)))
     col, blocks = 0, []
     for inj, size in zip(rand, sizes):
         block = {}
         for k, v in inj.random.items():
-            w = int(np.prod(v.shape))
+            w = v.size
             block[k] = draws[:, col:col + w].reshape((n,) + v.shape) * v
             col += w
         blocks.append((inj, block))
@@ -386,7 +395,8 @@ def _random_plan(m, rand, rng, n):
         if inj.source == "em":
             continue
         pattern, par, comps = ADDITIVE_RANDOM[inj.source]
-        sid = m.site(pattern.format(leg=inj.leg)).id
+        name = pattern.format(leg=inj.leg)
+        sid = site_ids[name] if site_ids is not None else m.site(name).id
         cur = pos.setdefault(sid, np.broadcast_to(m.site_pos[sid], (n, 3)).copy())
         vals = block[par].reshape(n, -1)
         for c, comp in enumerate(comps):

@@ -181,12 +181,15 @@ _ZEROS = {shape: readonly(np.zeros(shape)) for shape in {sh for ps in PARAMETERS
 
 def _drawn(source: str, leg: str | None, *, random: Mapping | None = None, **values) -> Injection:
     """:func:`inject` for the values of a draw (finite, of the right shapes, sigmas >= 0 by
-    construction), without the checks."""
+    construction), without the checks. ``random``: {parameter: sigma}, one float for every
+    component of the parameter (``np.full(shape, sigma)``); ``has_random`` is set from them."""
     params = PARAMETERS[source]
     random = random or {}
     s = {k: (readonly(values[k]) if k in values else _ZEROS[shape]) for k, shape in params.items()}
-    r = {k: (readonly(random[k]) if k in random else _ZEROS[shape]) for k, shape in params.items()}
-    return Injection(source, leg, s, r)
+    r = {k: (readonly(np.full(shape, random[k])) if k in random else _ZEROS[shape]) for k, shape in params.items()}
+    inj = Injection(source, leg, s, r)
+    inj.__dict__["has_random"] = any(float(v) != 0.0 for v in random.values())  # the cached property's value
+    return inj
 
 
 _HOME: "weakref.WeakKeyDictionary[Geometry, np.ndarray]" = weakref.WeakKeyDictionary()
@@ -306,10 +309,10 @@ class Perturbation:
                 ss, sr = math.sqrt(1 - f), math.sqrt(f)
                 if src == "es":
                     sig = sd(t.es)
-                    out.append(_drawn("es", leg, offset=draw(sig * ss, 3), random={"offset": np.full(3, sig * sr)}))
+                    out.append(_drawn("es", leg, offset=draw(sig * ss, 3), random={"offset": sig * sr}))
                 elif src == "eb":
                     sig = sd(t.eb)
-                    out.append(_drawn("eb", leg, offset=draw(sig * ss, 2), random={"offset": np.full(2, sig * sr)}))
+                    out.append(_drawn("eb", leg, offset=draw(sig * ss, 2), random={"offset": sig * sr}))
                 elif src == "em":
                     sig = sd(t.em)
                     out.append(_drawn("em", leg, gap=2 * abs(draw(sig * ss)), random={"gap": sig * sr}))
@@ -325,18 +328,18 @@ class Perturbation:
                 elif src == "etheta":
                     sig = sd(t.etheta) / l_home
                     out.append(_drawn("etheta", leg, rotation=draw(sig * ss, 2),
-                                      random={"rotation": np.full(2, sig * sr)}))
+                                      random={"rotation": sig * sr}))
                 elif src == "motor_path":
                     sp, st = motor_path_sigma
                     out.append(_drawn("motor_path", leg, position=draw(sp * ss, 3), tilt=draw(st * ss, 2),
-                                      random={"position": np.full(3, sp * sr), "tilt": np.full(2, st * sr)}))
+                                      random={"position": sp * sr, "tilt": st * sr}))
                 else:
                     raise SimInputError(f"unknown error source {src!r}; expected one of {SOURCES}")
         if "ep" in sources:
             f = share["ep"]
             sig = sd(t.ep)
             out.append(_drawn("ep", None, offset=draw(sig * math.sqrt(1 - f), 3),
-                              random={"offset": np.full(3, sig * math.sqrt(f))}))
+                              random={"offset": sig * math.sqrt(f)}))
         return cls(tuple(out), origin=values, seed=int(seed),
                    random_share={k: share[k] for k in sources}, distribution=t.distribution, components=comp)
 

@@ -168,3 +168,25 @@ def test_table_draws_are_seeded_and_split(geometry):
     with pytest.raises(ValueError, match="random_share"):
         Perturbation.draw(geometry, "actual", random_share={"es": 2.0})
     assert Perturbation.none().describe().startswith("no injected")
+
+
+@pytest.mark.parametrize("share", [None, {"es": 0.3, "eb": 1.0, "etheta": 0.2, "ep": 0.5, "eab": 0.4, "ed": 0.0},
+                                   {"em": 0.0}])
+def test_drawn_injections_know_their_random_parts(geometry, share):
+    """A draw sets each injection's has_random as it builds it; it is the property's own definition
+    (any nonzero random sigma), and the random sigmas are the full arrays of their parameters."""
+    from sim.perturb import PARAMETERS
+
+    pert = Perturbation.draw(geometry, "actual", seed=11, random_share=share,
+                             sources=tuple(SOURCES), motor_path_sigma=(1e-6, 2e-6))
+    flags = []
+    for inj in pert.injections:
+        assert "has_random" in inj.__dict__  # set by the draw, not computed on first use
+        assert inj.has_random == any(np.any(v != 0) for v in inj.random.values()), inj.source
+        for k, shape in PARAMETERS[inj.source].items():
+            assert inj.random[k].shape == shape and not inj.random[k].flags.writeable
+        flags.append(inj.has_random)
+    assert any(flags) and (share is None or not all(flags))  # both kinds occur
+    # an explicit injection computes it on first use
+    assert inject("ed", "a", bias=1e-6, random={"bias": 1e-8}).has_random
+    assert not inject("ed", "a", bias=1e-6).has_random
