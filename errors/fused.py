@@ -264,17 +264,25 @@ def reading_covariance(state: NominalState, model, g=None) -> np.ndarray:
         n = state.shape[0]
         out = np.empty((n, 6, 6))
         starts = list(range(0, n - _COV_ROWS + 1, _COV_ROWS))  # the last chunk takes the remainder
+        skip, diagonal = _variance_skip(rm), _diagonal(rm)  # the same for every chunk
         for start, stop in zip(starts, starts[1:] + [n]):
-            out[start:stop] = _covariance(state[start:stop], rm)
+            out[start:stop] = _covariance(state[start:stop], rm, skip=skip, diagonal=diagonal)
         return out
     return _covariance(state, rm, g)
 
 
-def _covariance(state, rm, g=None):
-    """:func:`reading_covariance` in one pass."""
-    g = _reading_jacobian(state, skip=_variance_skip(rm)) if g is None else g
+def _diagonal(rm) -> bool:
     a = rm.inputs.covariance
-    if np.count_nonzero(a - np.diag(np.diag(a))) == 0:
+    return np.count_nonzero(a - np.diag(np.diag(a))) == 0
+
+
+def _covariance(state, rm, g=None, skip=None, diagonal=None):
+    """:func:`reading_covariance` in one pass (``skip``, ``diagonal``: :func:`_variance_skip` and
+    :func:`_diagonal` of ``rm`` when known)."""
+    if g is None:
+        g = _reading_jacobian(state, skip=_variance_skip(rm) if skip is None else skip)
+    a = rm.inputs.covariance
+    if _diagonal(rm) if diagonal is None else diagonal:
         gs = g * rm.inputs.sigma
         cov = gs @ np.swapaxes(gs, -1, -2)
     else:
