@@ -358,6 +358,45 @@ def test_column_injection_alone_is_the_one_of_all(geometry):
                 np.testing.assert_array_equal(a, b)
 
 
+def test_column_task_measures_on_the_shared_engine_as_its_own_machine(geometry):
+    """column_task measures on the process's shared engine (sim.measure_perturbed): every array the
+    same as a VirtualMachine of the injection's own (the reference), for a pivot, a laser, the
+    common length errors, a leg rotation, a temperature field and a component; the etheta
+    rotations found on the shared engine are the ones found on own machines."""
+    from sim import Perturbation, VirtualMachine, inject, measure_perturbed
+    from sim.validation.columns import (COLUMN_DELTA, COMPONENT_NAMES, _etheta_perturbation, _injections,
+                                        _pair_angles, _thermal_field)
+    from kinematics import LEGS, inverse
+
+    z = inverse(geometry, measuring_points(geometry)[::3])
+    names = ["z_b", "l_c", "ecos", "eab", "etheta", "theta_dT", COMPONENT_NAMES[4]]
+    for name in names:
+        if name == "theta_dT":
+            name = next(n for n in CHECKED_PARAMETERS if _thermal_field(n) is not None)
+        pert, _ = _injections(geometry, COLUMN_DELTA, only=(name,))[name]
+        if pert is None:
+            pert = _etheta_perturbation(geometry, z, COLUMN_DELTA / geometry.home_leg_length)
+            # the reference: the same least-norm rotations from own machines
+            base = VirtualMachine(geometry).measure(z[:1], random=False)
+            b0 = _pair_angles(base.pivots_true, base.tip_true)[0]
+            cols = []
+            for leg in LEGS:
+                for e in np.eye(2) * 1e-5:
+                    qs = VirtualMachine(geometry, Perturbation.of(inject("etheta", leg, rotation=e))).measure(
+                        z[:1], random=False)
+                    cols.append((_pair_angles(qs.pivots_true, qs.tip_true)[0] - b0) / 1e-5)
+            rot = np.linalg.lstsq(np.stack(cols, -1), np.full(3, COLUMN_DELTA / geometry.home_leg_length),
+                                  rcond=None)[0].reshape(3, 2)
+            for inj, r in zip(pert.injections, rot):
+                assert np.array_equal(inj.systematic["rotation"], r)
+        field = _thermal_field(name)
+        ref = VirtualMachine(geometry, pert, temperature=field).measure(z, random=False, approach=1)
+        got = measure_perturbed(geometry, pert, z, random=False, approach=1, temperature=field)
+        for f in ("encoders", "lasers", "tip_true", "pivots_true", "residual", "iterations"):
+            assert np.array_equal(getattr(got, f), getattr(ref, f)), (name, f)
+        assert all(np.array_equal(got.balls[k], ref.balls[k]) for k in ref.balls), name
+
+
 def test_chi2_ppf_is_scipy_stats_to_the_bit():
     from scipy import stats
 

@@ -59,7 +59,7 @@ from errors import (INDEX, N_PARAMETERS, PARAMETER_GROUPS, PARAMETER_NAMES, THER
 from kinematics import (LEGS, MODES, Geometry, Profile, TemperatureField, home_pose, inverse, laser_readings,
                         lengths_from_lasers, measure)
 
-from .. import ComponentErrors, Perturbation, SimInputError, VirtualMachine, inject
+from .. import ComponentErrors, Perturbation, SimInputError, inject, measure_perturbed
 from .nominal import PAPER_GAIN_LIMIT
 
 __all__ = ["ColumnCheck", "column_check", "column_task", "COLUMN_DELTA", "COLUMN_TOLERANCE", "ZERO_COLUMN_LIMIT",
@@ -298,14 +298,14 @@ def _etheta_perturbation(geometry, motors, dbeta):
     """Rotations of the three legs (about their body x and y) that grow the three pair angles by
     dbeta: the pair angles respond linearly to the six rotation components, measured on the twin;
     the rotations of least norm (no turn of the whole frame, which changes no angle)."""
-    base = VirtualMachine(geometry).measure(motors[:1], random=False)
+    base = measure_perturbed(geometry, Perturbation.none(), motors[:1], random=False)
     b0 = _pair_angles(base.pivots_true, base.tip_true)[0]
     h = 1e-5
     cols = []
     for i, leg in enumerate(LEGS):
         for e in np.eye(2) * h:
-            qs = VirtualMachine(geometry, Perturbation.of(inject("etheta", leg, rotation=e))).measure(
-                motors[:1], random=False)
+            qs = measure_perturbed(geometry, Perturbation.of(inject("etheta", leg, rotation=e)), motors[:1],
+                                   random=False)
             cols.append((_pair_angles(qs.pivots_true, qs.tip_true)[0] - b0) / h)
     rot = np.linalg.lstsq(np.stack(cols, -1), np.full(3, dbeta), rcond=None)[0].reshape(3, 2)
     return Perturbation.of(*[inject("etheta", leg, rotation=rot[i]) for i, leg in enumerate(LEGS)])
@@ -322,7 +322,9 @@ def column_task(name: str, geometry: Geometry, motors, delta: float, jac: dict, 
     if pert is None:
         pert = _etheta_perturbation(geometry, motors, delta / geometry.home_leg_length)
     field = _thermal_field(name)
-    qs = VirtualMachine(geometry, pert, temperature=field).measure(motors, random=False, approach=1)
+    # on the process's shared engine (no model copy per task): VirtualMachine(geometry, pert,
+    # temperature=field).measure(motors, random=False, approach=1)'s numbers (tested)
+    qs = measure_perturbed(geometry, pert, motors, random=False, approach=1, temperature=field)
     real = realised_inputs(geometry, qs, pert)
     if field is not None:  # the parameter is the field itself (its input errors are in real's pivots, lengths)
         real[:, PARAMETER_NAMES.index(name)] = THERMAL_DELTA[name]
