@@ -330,12 +330,14 @@ def test_nominal_residual_bound_by_chunks_is_the_whole_to_the_bit(geometry, monk
                       covariance=rm.weights(geometry) if mode == "fused" else None)
         use = est.ok & (est.gain < 100.0)
         use[::7] = False
-        monkeypatch.setattr(nominal, "_CHUNK", 16)
-        chunked = nominal._residual_bound(geometry, est, use, residual[use], mode, rm)
         monkeypatch.setattr(nominal, "_CHUNK", 10_000)
         whole = nominal._residual_bound(geometry, est, use, residual[use], mode, rm)
-        assert chunked.shape == (use.sum(),) and np.all(np.isfinite(whole)) and np.all(whole > 0)
-        np.testing.assert_array_equal(chunked, whole)
+        assert np.all(np.isfinite(whole)) and np.all(whole > 0)
+        for chunk in (16, 23, 29):  # the last chunk takes the remainder (of several sizes)
+            monkeypatch.setattr(nominal, "_CHUNK", chunk)
+            chunked = nominal._residual_bound(geometry, est, use, residual[use], mode, rm)
+            assert chunked.shape == (use.sum(),)
+            np.testing.assert_array_equal(chunked, whole)
 
 
 def test_column_injection_alone_is_the_one_of_all(geometry):

@@ -18,8 +18,9 @@ from .. import VirtualMachine, build_trajectory, run_trajectory
 
 __all__ = ["NominalAgreement", "nominal_agreement", "PAPER_GAIN_LIMIT"]
 
-#: rows of the dynamic run's Jacobians formed at once (a few MB: the arrays stay in the cache)
-_CHUNK = 2048
+#: rows of the dynamic run's Jacobians formed at once (about 1 MB: the arrays stay in the cache);
+#: the last chunk takes the remainder (never a few rows)
+_CHUNK = 512
 
 # PAPER_GAIN_LIMIT (kinematics): paper-mode points with a larger gain are excluded (first order fails)
 
@@ -112,8 +113,9 @@ def _residual_bound(geometry, est, use, residual, mode, weights):
     cols = np.concatenate([INDEX.pivot.ravel(), INDEX.length, INDEX.bore.ravel() if frame else [INDEX.etheta]])
     tip, motors, pivots, lengths = est.tip[use], est.motors[use], est.pivots[use], est.lengths[use]
     jac = np.zeros((len(tip), N_PARAMETERS))  # (n, N) column norms (those of cols; the others unread)
-    for start in range(0, len(tip), _CHUNK):  # row by row the same: chunks that stay in the cache
-        rows = slice(start, start + _CHUNK)
+    starts = list(range(0, len(tip) - _CHUNK + 1, _CHUNK)) or [0] * bool(len(tip))  # the last takes the remainder
+    for start, stop in zip(starts, starts[1:] + [len(tip)]):  # row by row the same: chunks that stay in the cache
+        rows = slice(start, stop)
         state = NominalState(geometry, tip[rows], motors[rows], pivots[rows], lengths[rows])
         # only the columns read here are formed (the others zero; these the full Jacobian's to the bit)
         jac[rows, cols] = np.linalg.norm(jacobian(state, mode=mode, inputs=weights, columns=cols)[..., cols], axis=-2)
