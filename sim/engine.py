@@ -82,18 +82,16 @@ class _Work:
         self.pair = lay.pair
         self.kin, self.integrate = mujoco.mj_kinematics, mujoco.mj_integratePos
         # the loop residual's buffers: both ends of the three connects (6, 3), the residual (3, 3) and its flat view
-        self._ends = np.empty((len(lay.pair), 3))
-        self._r = np.empty((len(lay.pair) // 2, 3))
-        self._r9 = self._r.reshape(-1)
+        ends = np.empty((len(lay.pair), 3))
+        r = np.empty((len(lay.pair) // 2, 3))
+        # what every solve reads, bound once (the data's arrays are fixed buffers: their views stay valid)
+        self._bound = (m, d, self.kin, self.integrate, np.matmul, np.take, np.subtract, d.site_xpos, d.qpos,
+                       self.pair, self.step, self.dq, ends, r, r.reshape(-1), ends[:len(r)], ends[len(r):],
+                       tol, max_iter, (tol * 1e-2) ** 2, tol * tol)
 
     def solve(self, njinv, has_start: bool = True) -> tuple[float, int]:
-        m, d = self.m, self.d
-        kin, integrate, matmul, take, subtract = self.kin, self.integrate, np.matmul, np.take, np.subtract
-        sx, q, pair, step, dq = d.site_xpos, d.qpos, self.pair, self.step, self.dq
-        ends, r, r9 = self._ends, self._r, self._r9
-        ends1, ends2 = ends[:len(r)], ends[len(r):]
-        tol, max_iter = self.tol, self.max_iter
-        floor2, tol2 = (tol * 1e-2) ** 2, tol * tol
+        (m, d, kin, integrate, matmul, take, subtract, sx, q, pair, step, dq, ends, r, r9, ends1, ends2,
+         tol, max_iter, floor2, tol2) = self._bound
         best2, prev2, it, res2 = math.inf, (math.inf if has_start else 0.0), 0, math.inf
         exact = False
         for it in range(max_iter + 1):
