@@ -250,13 +250,24 @@ def singular_margin(geometry: Geometry, pose: Pose) -> np.ndarray:
     return det3(motor_jacobian(geometry, pose)) / det3(home)
 
 
+#: rows from which one start shared by every row (home, or a trajectory block's ``initial``) has its
+#: forward computed on this many rows and broadcast (the rows are alike: each row's bits are the
+#: same whatever the batch, above the few points of the Python-float paths; tested)
+_SHARED_START = 16
+
+
 def _inverse_batch(geometry, xf, z):
     """inverse()'s damped Newton on (n, 3) tips from (n, 3) starts: (z, err)."""
     def rows(motors):
         pose = forward(geometry, motors, strict=False, check_limits=False)
         return pose.tip, pose.pivots, pose.lengths, pose.ok
 
-    z, err, _ = _damped_newton(geometry, xf, z, rows(z), rows)
+    n = len(z)
+    if n > _SHARED_START and not np.any(z != z[0]):  # one start for every row: its forward once
+        start = tuple(np.broadcast_to(a[:1], (n,) + a.shape[1:]) for a in rows(z[:_SHARED_START]))
+    else:
+        start = rows(z)
+    z, err, _ = _damped_newton(geometry, xf, z, start, rows)
     return z, err
 
 

@@ -184,3 +184,28 @@ def test_forward_groups_and_inverse_each_are_the_one_call_paths_to_the_bit(geome
         inverse_each(geometry, tips, starts[:-1])
     with pytest.raises(InputError, match="start poses"):
         inverse_each(geometry, tips[:5], z[:5], pose)
+
+
+def test_a_start_shared_by_every_row_is_the_full_forward_to_the_bit(geometry, rng, monkeypatch):
+    """inverse() computes the forward of a start that every row shares (home, or one ``initial``) on
+    a few rows and broadcasts it; the motors and the error are those of the forward on every row
+    (the reference, _SHARED_START out of reach), for a trajectory-like block from one start, random
+    tips from home and a batch just above the threshold; distinct starts take the reference."""
+    import kinematics.mechanism as mech
+
+    tips = forward(geometry, random_motors(geometry, rng, 600)).tip
+    line = tips[0] + np.linspace(0.0, 1.0, 400)[:, None] * (tips[1] - tips[0])
+    cases = [(tips, None), (line, line[0] * 0 + inverse(geometry, tips[0])), (tips[:17], None),
+             (tips[:40], inverse(geometry, tips[:40]) + 1e-4)]  # the last: distinct starts
+    calls = []
+    real = mech._damped_newton
+    monkeypatch.setattr(mech, "_damped_newton", lambda g, xf, z, start, rows: (
+        calls.append(np.ndim(start[0]) and start[0].strides[0] == 0), real(g, xf, z, start, rows))[1])
+    for x, init in cases:
+        monkeypatch.setattr(mech, "_SHARED_START", 16)
+        fast = inverse(geometry, x, initial=init, strict=False)
+        monkeypatch.setattr(mech, "_SHARED_START", 10 ** 9)
+        ref = inverse(geometry, x, initial=init, strict=False)
+        np.testing.assert_array_equal(fast[0], ref[0])
+        np.testing.assert_array_equal(fast[1], ref[1])
+    assert calls == [True, False, True, False, True, False, False, False]  # broadcast only where shared
