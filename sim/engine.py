@@ -276,10 +276,13 @@ class Engine:
         base = {k: getattr(m, k).copy() for k in ("site_pos", "site_quat", "geom_pos", "geom_quat",
                                                    "body_pos", "body_quat", "jnt_axis")} if generic else None
         site_base = [(sid, sp[sid].copy()) for sid, _ in site_writes]
-        if site_writes:  # every configuration's random site positions in one write: (n, sites, 3)
-            site_ids = np.array([sid for sid, _ in site_writes])
-            site_rows = np.stack([arr for _, arr in site_writes], axis=1)
-        sensor_pos, copyto = mujoco.mj_sensorPos, np.copyto
+        if site_writes:  # every configuration's random site positions in one write (put into the flat field)
+            site_flat = sp.reshape(-1)
+            if not np.shares_memory(site_flat, sp):
+                raise SimError("the model's site_pos is not one contiguous block")
+            site_idx = (np.array([sid for sid, _ in site_writes])[:, None] * 3 + np.arange(3)).ravel()
+            site_rows = np.stack([arr for _, arr in site_writes], axis=1).reshape(n, -1)
+        sensor_pos = mujoco.mj_sensorPos
         elastic = lay.elastic is not None
         work = (EquilibriumWork if elastic else _Work)(m, d, lay, tol, max_iter, dq)
         forces = _check_tip_force(tip_force, n)
@@ -298,7 +301,7 @@ class Engine:
         try:
             for k in range(n):
                 if site_writes:
-                    sp[site_ids] = site_rows[k]
+                    site_flat.put(site_idx, site_rows[k])
                 if generic:
                     for inj, block in generic:
                         if inj.source != "em":
@@ -318,13 +321,13 @@ class Engine:
                     res[k], its[k] = hook.solve(work, prep.njinv[k], has[k])
                 if elastic:
                     diag[k] = work.last["force_residual"], work.last["step"]
-                    copyto(qpos[k], q)
+                    qpos[k] = q
                 sensor_pos(m, d)
                 if distance is not None:
                     dist[k] = geom_distance(m, d, dist_geom, dist_to[k], 1.0, None)
-                copyto(sens[k], sd)
-                copyto(sxa[k], sxp)
-                copyto(gxa[k], gxp)
+                sens[k] = sd  # row copies (setitem: less per-call cost than np.copyto)
+                sxa[k] = sxp
+                gxa[k] = gxp
                 if hook is not None:  # undone in the reverse order of the edits: the hook's, then the field's
                     hook.after(sens[k])
                 if plan is not None:
