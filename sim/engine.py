@@ -156,6 +156,8 @@ class Engine:
         self.components = None
         self.loaded = None
         self.temperature = None  # the loaded machine's temperature field (sim.thermal), None: at the reference
+        self._sides = None  # the last batch's backlash sides by motion (held_positions)
+        self._held_col = {int(q): c for c, q in enumerate(self.layout.held_q)}
 
     @classmethod
     def shared(cls, tmpl: Template) -> "Engine":
@@ -217,17 +219,22 @@ class Engine:
         if sides is not None:
             side = np.asarray(sides, float).reshape(n, 3)
         elif approach is None:
-            step = np.sign(np.diff(np.concatenate([np.asarray(last0, float)[None], z]), axis=0))
-            idx = np.where(step != 0, np.arange(n)[:, None], -1)
-            idx = np.maximum.accumulate(idx, axis=0) if n else idx
-            cols = np.arange(3)[None, :]
-            side = np.where(idx >= 0, -step[np.maximum(idx, 0), cols], np.asarray(side0, float)[None, :])
+            # the sides follow from the commands alone: the same for every machine of a batch (kept
+            # for the last batch and start, read only)
+            key = (tuple(np.asarray(last0, float).tolist()), tuple(np.asarray(side0, float).tolist()))
+            hit = self._sides
+            if hit is not None and hit[0] is prep and hit[1] == key:
+                side = hit[2]
+            else:
+                side = _sides_by_motion(z, last0, side0)
+                side.setflags(write=False)
+                self._sides = (prep, key, side)
         else:
             if approach not in (1, -1):
                 raise SimInputError(f"approach must be None, +1 or -1, got {approach!r}")
             side = np.full((n, 3), -float(approach))
-        held = prep.guess[:, self.layout.held_q].copy()
-        col = {int(q): c for c, q in enumerate(self.layout.held_q)}
+        held = prep.guess[:, self.layout.held_q]  # (a fancy index: a copy)
+        col = self._held_col
         for i, (qa, _, _) in self.layout.backlash.items():
             held[:, col[qa]] = side[:, i] * self.half[i] + extra[:, i]
         last = z[-1].copy() if n else np.asarray(last0, float)
@@ -353,6 +360,17 @@ class Engine:
         if distance is not None:
             out["distance"] = dist
         return out, side, last
+
+
+def _sides_by_motion(z, last0, side0) -> np.ndarray:
+    """Each configuration's backlash side (n, 3) from each motor's last move (from ``last0``; none
+    yet: ``side0``)."""
+    n = len(z)
+    step = np.sign(np.diff(np.concatenate([np.asarray(last0, float)[None], z]), axis=0))
+    idx = np.where(step != 0, np.arange(n)[:, None], -1)
+    idx = np.maximum.accumulate(idx, axis=0) if n else idx
+    cols = np.arange(3)[None, :]
+    return np.where(idx >= 0, -step[np.maximum(idx, 0), cols], np.asarray(side0, float)[None, :])
 
 
 def _check_tip_force(tip_force, n: int):

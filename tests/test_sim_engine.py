@@ -113,3 +113,39 @@ def test_an_explicit_spec_edited_between_two_machines_compiles_afresh(geometry):
     assert second.model.geom("hub").size[0] == 2 * radius and first.model.geom("hub").size[0] == radius
     shared = share_spec(machine_spec(geometry).copy())
     assert VirtualMachine(geometry, spec=shared).template is VirtualMachine(geometry, spec=shared).template
+
+
+def test_held_positions_reuse_the_batchs_sides_and_equal_a_fresh_computation(geometry, motors):
+    """The backlash sides by motion are kept for the last batch and start (the same for every machine
+    of an ensemble); each call's held positions equal the computation from scratch (the sides from
+    the commands, each gap's half from the loaded machine), for two machines, another start and
+    another batch."""
+    def reference(engine, prep, side0, last0, extra):
+        z = prep.motors
+        n = len(z)
+        step = np.sign(np.diff(np.concatenate([np.asarray(last0, float)[None], z]), axis=0))
+        idx = np.maximum.accumulate(np.where(step != 0, np.arange(n)[:, None], -1), axis=0)
+        side = np.where(idx >= 0, -step[np.maximum(idx, 0), np.arange(3)[None, :]], np.asarray(side0, float)[None, :])
+        held = prep.guess[:, engine.layout.held_q].copy()
+        col = {int(q): c for c, q in enumerate(engine.layout.held_q)}
+        for i, (qa, _, _) in engine.layout.backlash.items():
+            held[:, col[qa]] = side[:, i] * engine.half[i] + extra[:, i]
+        return held, side[-1], z[-1]
+
+    p1, p2 = (Perturbation.draw(geometry, "actual", seed=s) for s in (3, 4))
+    tmpl = template(geometry, structure_of(p1))
+    assert structure_of(p2) == tmpl.structure and tmpl.layout.backlash
+    engine = Engine(tmpl)
+    rng = np.random.default_rng(2)
+    z = np.asarray(motors)
+    preps = [tmpl.prepare(z), tmpl.prepare(z[::-1].copy())]
+    calls = [(p1, preps[0], (-1.0, -1.0, -1.0), (0.0, 0.0, 0.0)), (p2, preps[0], (-1.0, -1.0, -1.0), (0.0, 0.0, 0.0)),
+             (p2, preps[0], (1.0, -1.0, 1.0), tuple(z[3])), (p1, preps[1], (-1.0, -1.0, -1.0), (0.0, 0.0, 0.0)),
+             (p1, preps[0], (-1.0, -1.0, -1.0), (0.0, 0.0, 0.0))]
+    for pert, prep, side0, last0 in calls:
+        engine.load(pert)
+        extra = rng.normal(0, 1e-7, (len(z), 3))
+        got = engine.held_positions(prep, side0, last0, None, extra)
+        for a, b in zip(got, reference(engine, prep, side0, last0, extra)):
+            np.testing.assert_array_equal(a, b)
+        assert engine._sides[0] is prep and got[1].flags.writeable
