@@ -81,20 +81,24 @@ class _Work:
         self.step = self.dq[lay.free]
         self.pair = lay.pair
         self.kin, self.integrate = mujoco.mj_kinematics, mujoco.mj_integratePos
+        # the loop residual's buffers: both ends of the three connects (6, 3), the residual (3, 3) and its flat view
+        ends = np.empty((len(lay.pair), 3))
+        r = np.empty((len(lay.pair) // 2, 3))
+        # what every solve reads, bound once (the data's arrays are fixed buffers: their views stay valid)
+        self._bound = (m, d, self.kin, self.integrate, np.matmul, np.take, np.subtract, d.site_xpos, d.qpos,
+                       self.pair, self.step, self.dq, ends, r, r.reshape(-1), ends[:len(r)], ends[len(r):],
+                       tol, max_iter, (tol * 1e-2) ** 2, tol * tol)
 
     def solve(self, njinv, has_start: bool = True) -> tuple[float, int]:
-        m, d = self.m, self.d
-        kin, integrate, matmul = self.kin, self.integrate, np.matmul
-        sx, q, pair, step, dq = d.site_xpos, d.qpos, self.pair, self.step, self.dq
-        tol, max_iter = self.tol, self.max_iter
-        floor2, tol2 = (tol * 1e-2) ** 2, tol * tol
+        (m, d, kin, integrate, matmul, take, subtract, sx, q, pair, step, dq, ends, r, r9, ends1, ends2,
+         tol, max_iter, floor2, tol2) = self._bound
         best2, prev2, it, res2 = math.inf, (math.inf if has_start else 0.0), 0, math.inf
         exact = False
         for it in range(max_iter + 1):
             kin(m, d)
-            t = sx[pair]
-            r = t[:3] - t[3:]
-            a = r.ravel().tolist()
+            take(sx, pair, axis=0, out=ends, mode="clip")  # site1 - site2 of each connect, into the buffers
+            subtract(ends1, ends2, out=r)
+            a = r9.tolist()
             res2 = max(a[0] * a[0] + a[1] * a[1] + a[2] * a[2], a[3] * a[3] + a[4] * a[4] + a[5] * a[5],
                        a[6] * a[6] + a[7] * a[7] + a[8] * a[8])
             if res2 <= floor2 or (res2 >= 0.25 * best2 and best2 <= tol2) or it == max_iter:
@@ -108,7 +112,7 @@ class _Work:
                 njinv = -_inverse(d.efc_J[:9 * m.nv].reshape(9, m.nv)[:, self.lay.free])
                 exact = True
             prev2 = res2
-            matmul(njinv, r.reshape(9), out=step)
+            matmul(njinv, r9, out=step)
             integrate(m, q, dq, 1.0)
         res = math.sqrt(res2)
         if not res <= tol:
@@ -152,6 +156,8 @@ class Engine:
         self.components = None
         self.loaded = None
         self.temperature = None  # the loaded machine's temperature field (sim.thermal), None: at the reference
+        self._sides = None  # the last batch's backlash sides by motion (held_positions)
+        self._held_col = {int(q): c for c, q in enumerate(self.layout.held_q)}
 
     @classmethod
     def shared(cls, tmpl: Template) -> "Engine":
@@ -213,17 +219,22 @@ class Engine:
         if sides is not None:
             side = np.asarray(sides, float).reshape(n, 3)
         elif approach is None:
-            step = np.sign(np.diff(np.concatenate([np.asarray(last0, float)[None], z]), axis=0))
-            idx = np.where(step != 0, np.arange(n)[:, None], -1)
-            idx = np.maximum.accumulate(idx, axis=0) if n else idx
-            cols = np.arange(3)[None, :]
-            side = np.where(idx >= 0, -step[np.maximum(idx, 0), cols], np.asarray(side0, float)[None, :])
+            # the sides follow from the commands alone: the same for every machine of a batch (kept
+            # for the last batch and start, read only)
+            key = (tuple(np.asarray(last0, float).tolist()), tuple(np.asarray(side0, float).tolist()))
+            hit = self._sides
+            if hit is not None and hit[0] is prep and hit[1] == key:
+                side = hit[2]
+            else:
+                side = _sides_by_motion(z, last0, side0)
+                side.setflags(write=False)
+                self._sides = (prep, key, side)
         else:
             if approach not in (1, -1):
                 raise SimInputError(f"approach must be None, +1 or -1, got {approach!r}")
             side = np.full((n, 3), -float(approach))
-        held = prep.guess[:, self.layout.held_q].copy()
-        col = {int(q): c for c, q in enumerate(self.layout.held_q)}
+        held = prep.guess[:, self.layout.held_q]  # (a fancy index: a copy)
+        col = self._held_col
         for i, (qa, _, _) in self.layout.backlash.items():
             held[:, col[qa]] = side[:, i] * self.half[i] + extra[:, i]
         last = z[-1].copy() if n else np.asarray(last0, float)
@@ -256,7 +267,7 @@ class Engine:
         n = len(prep.motors)
         pert = self.loaded
         rand = [i for i in pert.injections if i.has_random] if (random and pert is not None) else []
-        extra, site_writes, generic = _random_plan(m, rand, rng, n)
+        extra, site_writes, generic = _random_plan(m, rand, rng, n, ids["site"])
         held, side, last = self.held_positions(prep, side, last, approach, extra, sides)
         nh = len(lay.held_q)
         start = prep.guess.copy()
@@ -272,7 +283,13 @@ class Engine:
         base = {k: getattr(m, k).copy() for k in ("site_pos", "site_quat", "geom_pos", "geom_quat",
                                                    "body_pos", "body_quat", "jnt_axis")} if generic else None
         site_base = [(sid, sp[sid].copy()) for sid, _ in site_writes]
-        sensor_pos, copyto = mujoco.mj_sensorPos, np.copyto
+        if site_writes:  # every configuration's random site positions in one write (put into the flat field)
+            site_flat = sp.reshape(-1)
+            if not np.shares_memory(site_flat, sp):
+                raise SimError("the model's site_pos is not one contiguous block")
+            site_idx = (np.array([sid for sid, _ in site_writes])[:, None] * 3 + np.arange(3)).ravel()
+            site_rows = np.stack([arr for _, arr in site_writes], axis=1).reshape(n, -1)
+        sensor_pos = mujoco.mj_sensorPos
         elastic = lay.elastic is not None
         work = (EquilibriumWork if elastic else _Work)(m, d, lay, tol, max_iter, dq)
         forces = _check_tip_force(tip_force, n)
@@ -290,8 +307,8 @@ class Engine:
         d.qvel[:] = 0.0
         try:
             for k in range(n):
-                for sid, arr in site_writes:
-                    sp[sid] = arr[k]
+                if site_writes:
+                    site_flat.put(site_idx, site_rows[k])
                 if generic:
                     for inj, block in generic:
                         if inj.source != "em":
@@ -311,13 +328,13 @@ class Engine:
                     res[k], its[k] = hook.solve(work, prep.njinv[k], has[k])
                 if elastic:
                     diag[k] = work.last["force_residual"], work.last["step"]
-                    copyto(qpos[k], q)
+                    qpos[k] = q
                 sensor_pos(m, d)
                 if distance is not None:
                     dist[k] = geom_distance(m, d, dist_geom, dist_to[k], 1.0, None)
-                copyto(sens[k], sd)
-                copyto(sxa[k], sxp)
-                copyto(gxa[k], gxp)
+                sens[k] = sd  # row copies (setitem: less per-call cost than np.copyto)
+                sxa[k] = sxp
+                gxa[k] = gxp
                 if hook is not None:  # undone in the reverse order of the edits: the hook's, then the field's
                     hook.after(sens[k])
                 if plan is not None:
@@ -345,6 +362,17 @@ class Engine:
         return out, side, last
 
 
+def _sides_by_motion(z, last0, side0) -> np.ndarray:
+    """Each configuration's backlash side (n, 3) from each motor's last move (from ``last0``; none
+    yet: ``side0``)."""
+    n = len(z)
+    step = np.sign(np.diff(np.concatenate([np.asarray(last0, float)[None], z]), axis=0))
+    idx = np.where(step != 0, np.arange(n)[:, None], -1)
+    idx = np.maximum.accumulate(idx, axis=0) if n else idx
+    cols = np.arange(3)[None, :]
+    return np.where(idx >= 0, -step[np.maximum(idx, 0), cols], np.asarray(side0, float)[None, :])
+
+
 def _check_tip_force(tip_force, n: int):
     """``tip_force`` (3,) or (n, 3) N, finite, as (n, 3); None stays None."""
     if tip_force is None:
@@ -358,7 +386,7 @@ def _check_tip_force(tip_force, n: int):
     return np.broadcast_to(f, (n, 3))
 
 
-def _random_plan(m, rand, rng, n):
+def _random_plan(m, rand, rng, n, site_ids=None):
     """One draw of the random parts for ``n`` configurations, as the reference draws them (per
     configuration, injection by injection, parameter by parameter: one ``standard_normal``
     block in that order). Returns the backlash extras (n, 3), the site writes ``[(site id,
@@ -367,13 +395,13 @@ def _random_plan(m, rand, rng, n):
     extra = np.zeros((n, 3))
     if not rand:
         return extra, [], []
-    sizes = [sum(int(np.prod(v.shape)) for v in i.random.values()) for i in rand]
+    sizes = [sum(v.size for v in i.random.values()) for i in rand]
     draws = rng.standard_normal((n, sum(sizes)))
     col, blocks = 0, []
     for inj, size in zip(rand, sizes):
         block = {}
         for k, v in inj.random.items():
-            w = int(np.prod(v.shape))
+            w = v.size
             block[k] = draws[:, col:col + w].reshape((n,) + v.shape) * v
             col += w
         blocks.append((inj, block))
@@ -386,7 +414,8 @@ def _random_plan(m, rand, rng, n):
         if inj.source == "em":
             continue
         pattern, par, comps = ADDITIVE_RANDOM[inj.source]
-        sid = m.site(pattern.format(leg=inj.leg)).id
+        name = pattern.format(leg=inj.leg)
+        sid = site_ids[name] if site_ids is not None else m.site(name).id
         cur = pos.setdefault(sid, np.broadcast_to(m.site_pos[sid], (n, 3)).copy())
         vals = block[par].reshape(n, -1)
         for c, comp in enumerate(comps):
