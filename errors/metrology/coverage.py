@@ -11,10 +11,10 @@ distribution's central 99 % interval (:func:`coverage_interval`): too few inside
 small, too many that it is too large.
 
 Why p_i and not 0.95: U = 2 u is a k = 2 statement, not a 95 % one. For a normal output its
-probability is P(|z| <= 2) = 0.9545, and the check's interval about 0.95 then fails a
-machine whose u is exact with a probability that grows with N instead of staying 1 %: at
-N = 1000, 0.9545 lies 1.9 standard errors below the top of [0.931, 0.967]
-(``tests/test_metrology_features.py`` measures it). A caller without the statements' own
+probability is P(|z| <= 2) = 0.9545, and the interval about 0.95 then fails machines whose
+u is exact with a probability that grows with N instead of staying 1 %: at N = 1000, 0.9545
+lies 1.9 standard errors below the top of [0.931, 0.967]; at N = 5000 the check fails 27 of
+200 times (``tests/test_metrology_features.py``, 2 of 200 with the claim). A caller without the statements' own
 probability passes ``p = 0.95``, the GUM's "about 95 %" for k = 2.
 
 Beside the verdict, the scale of u itself: ``u_ratio = rms(2 E_n)``, the rms of the errors in

@@ -217,7 +217,7 @@ def calibration_data(machine: TruthMachine, *, poses: int = 40, pool: int = 400,
     ``pool`` by D-optimal selection (:func:`errors.calibration.select_poses`), the sensors read
     ``repeats`` times (averaged; their sigmas divided by sqrt(repeats)) and the CMM's tip.
     ``approach`` +1 / -1: every pose approached upward / downward (unidirectional positioning:
-    the motors' backlash lag is then one constant offset per motor, which the pivots' heights
+    the motors' backlash lag is then one constant offset per motor along its path, which the pivots
     absorb exactly); None: each motor from its last move, the lag's sign changing from pose to
     pose, which the identification's model does not hold. Returns ``(CalibrationData, motors)``."""
     if poses < 4 or pool < poses:
