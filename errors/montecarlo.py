@@ -285,7 +285,8 @@ def _free_threads(pool: int) -> int:
             except OSError:  # a thread that ended meanwhile
                 continue
             mine += stat[stat.rindex(")") + 2] == "R"
-        free = (os.cpu_count() or 1) - max(running - mine, 0)
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        free = cores - max(running - mine, 0)  # the cores this process may use, as sim.executor counts them
         n = max(1, min(pool, free))
     except (OSError, ValueError, IndexError):
         n = pool

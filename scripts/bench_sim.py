@@ -139,7 +139,6 @@ def bench_dynamic_run(g, repeat: int, speed: float = 0.01):
     """The default line at ``speed`` m/s, recorded and logged to an .rrd (issue: >= 20x real time)."""
     import mujoco
     import rerun  # noqa: F401  (one-off imports are start-up, not part of the run)
-    import trimesh  # noqa: F401
 
     from sim import VirtualMachine, build_trajectory, run_trajectory, write_rrd
 

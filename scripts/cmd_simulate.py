@@ -50,9 +50,8 @@ def run(args) -> int:
     g = load(args)
     with Outputs() as outputs:
         rrd = outputs.file(args.rrd, "--rrd") if args.rrd else None
-        if rrd:  # one-off imports (~1 s) are start-up, not part of the run's wall time
+        if rrd:  # a one-off import (~0.5 s) is start-up, not part of the run's wall time
             import rerun  # noqa: F401
-            import trimesh  # noqa: F401
         t0 = time.perf_counter()
         draw_seed, noise_seed = independent_seeds(args.seed, 2)  # the draw and the noise: own streams
         pert = Perturbation.none() if args.values == "none" else Perturbation.draw(g, args.values, draw_seed)

@@ -87,8 +87,9 @@ def headline_table(v) -> str:
         rows.append(f"| E_n coverage, {en.settings['values']} values ({c0.machines} machines, "
                     f"{', '.join(_STATE_NAMES.get(s, s) for s in states)}) | fraction with \\|E_n\\| ≤ 1: "
                     + ", ".join(f"{c.task} {c.fraction_within:.2f}" for c in en.checks)
-                    + f" | in the 99 % interval of the count each U claims (about {c0.claimed.mean():.4f}), "
-                    f"{c0.interval99[0]:.2f} .. {c0.interval99[1]:.2f}"
+                    + " | in the 99 % interval of the count each U claims ("
+                    + ", ".join(f"{c.task} {c.interval99[0]:.2f} .. {c.interval99[1]:.2f} about {c.claimed.mean():.4f}"
+                                for c in en.checks) + ")"
                     f" | {_mark(en.passed)} |")
     for name, f in v.findings.items():
         lo_r, hi_r = f["ratio_sim_over_am_range"]

@@ -55,7 +55,6 @@ def quasi_static_agreement(g, n: int = 1000, seed: int = 0) -> dict:
 def dynamic_figure(g, name: str = "line", speed: float = 0.01) -> dict:
     """A dynamic run at ``speed``, logged to a temporary .rrd: residual and real-time factor."""
     import rerun  # noqa: F401  (start-up imports, outside the timing)
-    import trimesh  # noqa: F401
 
     vm = VirtualMachine(g)
     run = run_trajectory(vm, build_trajectory(name, g, speed, vm.model.opt.timestep))

@@ -89,6 +89,8 @@ def test_mc_same_bits_on_one_and_two_threads(state, geometry, monkeypatch):
     each count must give the same result."""
     import numba
 
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has one thread here: 2 would be clamped to 1")
     inputs = InputModel.from_table(geometry, "design")
     am = analytic_model(state, inputs).covariance
     out = []

@@ -17,6 +17,10 @@ lies 1.9 standard errors below the top of [0.931, 0.967]; at N = 5000 the check 
 200 times (``tests/test_metrology_features.py``, 2 of 200 with the claim). A caller without the statements' own
 probability passes ``p = 0.95``, the GUM's "about 95 %" for k = 2.
 
+A limit: a claim is estimated from the run's trials and taken as exact. A claim of 1 (an output
+dominated by one uniform input lies within 2u entirely) makes the interval [1, 1], so one machine
+outside U fails the cell; the validation's tasks claim 0.954-0.956.
+
 Beside the verdict, the scale of u itself: ``u_ratio = rms(2 E_n)``, the rms of the errors in
 units of u = U / 2 (1 for an exact u), and its 99 % interval (:func:`u_ratio_interval`: for
 normal errors N u_ratio^2 / rho^2 is chi-square with N degrees of freedom, rho the true ratio).

@@ -324,8 +324,9 @@ def run_validation(geometry: Geometry, *, machines: int = DEFAULT_MACHINES, seed
         # shared uncalibrated U on a second thread, now, while this process would wait for the
         # ensembles' first machines, not after the last task (it was most of the tail: ~0.3 s of
         # one core with the other idle); ``on_nominal`` on a third. Their progress is shown when they
-        # are done (two bars drawn from two threads would garble the line); on an interrupt these
-        # threads are not waited for.
+        # are done (two bars drawn from two threads would garble the line); on an interrupt this
+        # function does not wait for them (their pending work is cancelled; the interpreter joins
+        # them at its exit).
         here = ThreadPoolExecutor(3)
         try:
             columns_f = here.submit(column_check, geometry, tips, executor=executor)
