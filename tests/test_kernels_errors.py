@@ -14,7 +14,7 @@ from errors import montecarlo as mcm
 from errors.parameters import N_PARAMETERS
 from errors.jacobian import input_maps
 from kinematics import forward, jit, measuring_points, trilateration_jacobians
-from conftest import numpy_and_kernel
+from conftest import kernel_block_stats, numpy_and_kernel
 
 pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 SEED = 4321
@@ -105,15 +105,10 @@ def test_block_statistics_far_from_normal_equal_numpy(rng, dist):
     ok = rng.random((m, n)) > 0.05
     dev[~ok] = np.nan
     am_cov = np.broadcast_to(np.diag([1e-12, 2e-12, 3e-12]), (n, 3, 3))
-    kern = jit.kernels("errors._kernels_mc")
     for p in (0.95, 0.6):
         with np.errstate(invalid="ignore", divide="ignore"):
             ref = mcm._block_stats(dev, ok, p, am_cov)
-        par, am, has_am = mcm._kernel_parameters(p, am_cov, n)
-        out = (np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)),
-               np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
-        kern.block_stats(np.ascontiguousarray(dev.transpose(1, 2, 0)), np.ascontiguousarray(ok.T), par,
-                         am, has_am, mcm._workspace(kern, m)[0], *out)
+        out = kernel_block_stats(dev, ok, p, am_cov)
         assert np.array_equal(out[0], ref["n_ok"])
         for key, got in zip(("mean", "cov", "low", "high"), (out[1], out[2], out[4], out[5])):
             _close(ref[key], got)

@@ -12,6 +12,7 @@ import pytest
 from errors import InputModel, NominalState, analytic_model, monte_carlo
 from errors import montecarlo as mcm
 from kinematics import jit, measuring_points
+from conftest import kernel_block_stats
 
 pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 FIELDS = ("failed", "mean", "sigma", "sigma_se", "covariance", "low", "high", "coverage_factor",
@@ -72,14 +73,9 @@ def test_tails_split_when_the_thresholds_cross(rng):
     dev = rng.normal(0, 1e-7, (m, n, 3))
     dev[::3, 0, 0] = 0.0  # many values at (near) the mean
     ok = np.ones((m, n), bool)
-    kern = jit.kernels("errors._kernels_mc")
     for p in (0.2, 0.95):
         ref = mcm._block_stats(dev, ok, p, None)
-        par, am, has_am = mcm._kernel_parameters(p, None, n)
-        out = (np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3)),
-               np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
-        kern.block_stats(np.ascontiguousarray(dev.transpose(1, 2, 0)), np.ascontiguousarray(ok.T), par,
-                         am, has_am, mcm._workspace(kern, m)[0], *out)
+        out = kernel_block_stats(dev, ok, p, None)
         assert np.array_equal(out[4], ref["low"]) and np.array_equal(out[5], ref["high"])
         assert np.array_equal(np.sqrt(out[6]), ref["k"])
 
