@@ -66,8 +66,12 @@ def coverage_interval(p, level: float = 0.99) -> tuple:
         pmf[0] = head[0] * (1.0 - pk)
     cdf = np.cumsum(pmf)
     a = (1.0 - level) / 2.0
-    quantile = lambda q: int(np.argmax(cdf >= q)) if cdf[-1] >= q else ps.size  # noqa: E731
-    return float(quantile(a) / ps.size), float(quantile(1.0 - a) / ps.size)
+    return float(_quantile(cdf, a) / ps.size), float(_quantile(cdf, 1.0 - a) / ps.size)
+
+
+def _quantile(cdf, q: float) -> int:
+    """The smallest k with cdf[k] >= q (the last k if none is)."""
+    return int(np.argmax(cdf >= q)) if cdf[-1] >= q else len(cdf) - 1
 
 
 def _binom_quantile(q: float, n: int, p: float) -> int:
@@ -76,8 +80,7 @@ def _binom_quantile(q: float, n: int, p: float) -> int:
     ``scipy.special.bdtr``, without importing scipy.stats)."""
     from scipy import special
 
-    cdf = special.bdtr(np.arange(n + 1), n, p)
-    return int(np.argmax(cdf >= q)) if cdf[-1] >= q else n
+    return _quantile(special.bdtr(np.arange(n + 1), n, p), q)
 
 
 def u_ratio_interval(ratio: float, n: int, level: float = 0.99) -> tuple:

@@ -266,8 +266,7 @@ class MachineKnowledge:
         np.subtract(z, motor, out=motor)  # z - sigma_encoder N
         if self.sigma_backlash:  # h: one per motor and machine, >= 0; the pivot lags its encoder by s h,
             # less the lag the geometry holds (backlash_reference)
-            lag_sign = s if self.backlash_reference == 0.0 else s - self.backlash_reference
-            motor -= lag_sign * (self.sigma_backlash * np.abs(unit((m, 1, 3))))
+            motor -= (s - self.backlash_reference) * (self.sigma_backlash * np.abs(unit((m, 1, 3))))
         reading = unit((m, n, 3))
         reading *= self.sigma_laser
         np.subtract(r, reading, out=reading)  # r - sigma_laser N
